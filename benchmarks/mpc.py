@@ -3,7 +3,8 @@
 Pairs, each on the same problem (horizon, weights, limits, tolerance) and the same closed
 loop tracking the Table I reference of ``designs/tushev2015.toml`` ([simulation] target):
 
-* linear: seadrive's OSQP MPC (N = 20 and N = 50) against python-control's
+* linear: seadrive's OSQP MPC (N = 20 and N = 50; the condensed QP of the design, and the
+  same QP in sparse form as ``osqp_sparse_n*``) against python-control's
   ``control.optimal`` MPC (an ``OptimalControlProblem`` built once and re-solved with
   ``compute_trajectory``, warm-started, the machinery of ``create_mpc_iosystem``) on the same
   scaled deviation QP. The loop: the MPC's own discrete linear models (two-mass, J_az following
@@ -332,20 +333,25 @@ def main() -> None:
     dt_mpc = 1.0 / 500.0
     pv = make_preview(design, max(args.steps, args.nmpc_steps) * dt_mpc + 1.0, dt_mpc)
     settle = 100
+    # osqp_n20 / osqp_n50: the design's QP form (condensed); osqp_sparse_*: the same QP with
+    # the states as variables, for comparison
     for N in (20, 50):
-        ctl = make_mpc(design, pv, horizon=N, fallback=None)
-        times, iters, err, el = linear_loop(ctl, pv, args.steps)
-        out[f"osqp_n{N}"] = summary(times[settle:], iters[settle:])
-        rms[f"osqp_n{N}"] = los_rms(err[settle:], el[settle:])
-        cpu = np.asarray(ctl.stats.solve_cpu_s[settle:]) * 1e6
-        log(
-            f"OSQP MPC N={N}: {out[f'osqp_n{N}']} (CPU time median {np.median(cpu):.0f} us, p99 {np.percentile(cpu, 99):.0f} us) "
-            f"failures {ctl.stats.failures} updates {ctl.stats.updates} rebuilds {ctl.stats.rebuilds}; los RMS {rms[f'osqp_n{N}']:.4f} arcsec"
-        )
-        if N == 20:
-            _, _, err20, el20 = linear_loop(ctl, pv, args.pc_steps)
-            rms["osqp_n20_first_steps"] = los_rms(err20, el20)
-            ctl_pc = make_mpc(design, pv, horizon=20, fallback=None)
+        for form, key in (("condensed", f"osqp_n{N}"), ("sparse", f"osqp_sparse_n{N}")):
+            ctl = make_mpc(design, pv, horizon=N, fallback=None, form=form)
+            times, iters, err, el = linear_loop(ctl, pv, args.steps)
+            out[key] = summary(times[settle:], iters[settle:])
+            rms[key] = los_rms(err[settle:], el[settle:])
+            cpu = np.asarray(ctl.stats.solve_cpu_s[settle:]) * 1e6
+            out[key]["cpu_median_us"] = float(np.median(cpu))
+            out[key]["cpu_p99_us"] = float(np.percentile(cpu, 99))
+            log(
+                f"OSQP MPC N={N} ({form}): {out[key]} failures {ctl.stats.failures} updates {ctl.stats.updates} "
+                f"rebuilds {ctl.stats.rebuilds}; los RMS {rms[key]:.4f} arcsec"
+            )
+            if N == 20 and form == "condensed":
+                _, _, err20, el20 = linear_loop(ctl, pv, args.pc_steps)
+                rms["osqp_n20_first_steps"] = los_rms(err20, el20)
+    ctl_pc = make_mpc(design, pv, horizon=20, fallback=None, form="sparse")  # lends its matrices
     pcm = PythonControlMPC(ctl_pc)
     times, iters, err, el = linear_loop(ctl_pc, pv, args.pc_steps, solve=pcm)
     out["python_control_n20"] = summary(times[1:], iters[1:])

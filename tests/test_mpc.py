@@ -69,13 +69,17 @@ def test_dare_matches_scipy():
     assert np.allclose(x, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
 
 
+FORMS = ["condensed", "sparse"]
+
+
+@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("N", [5, 20])
-def test_first_move_equals_unconstrained_lq(N):
+def test_first_move_equals_unconstrained_lq(N, form):
     """Constraints inactive: the QP's first move = batch least squares of the same cost."""
     lim = AxisLimits(torque=1e5, speed=10.0)
     pv = sine_preview()
     el = math.radians(30.0)  # on the controller's elevation grid (0.5 deg)
-    ctl = LinearMPC(model_fn, [W, W], [lim, lim], N, DT, DT, preview=pv, el0=el, eps=1e-8, max_iter=50000)
+    ctl = LinearMPC(model_fn, [W, W], [lim, lim], N, DT, DT, preview=pv, el0=el, eps=1e-8, max_iter=50000, form=form)
     k0 = 1000
     w = pv.window(k0 * DT, N + 1, 1)
     dev = [np.array([1e-5, 1e-4]), np.array([-2e-5, 3e-5])]
@@ -109,12 +113,13 @@ def test_first_move_equals_unconstrained_lq(N):
         assert abs(u_lq - uff[0]) > 10.0  # the feedback part is not negligible
 
 
-def test_long_horizon_first_move_is_the_lq_law():
+@pytest.mark.parametrize("form", FORMS)
+def test_long_horizon_first_move_is_the_lq_law(form):
     """With the Riccati terminal weight the first move is the infinite-horizon LQ law
     u = u_ff - K x~, whatever N (a second independent check)."""
     lim = AxisLimits(torque=1e5, speed=10.0)
     pv = sine_preview()
-    ctl = LinearMPC(model_fn, [W, W], [lim, lim], 8, DT, DT, preview=pv, el0=0.0, eps=1e-9, max_iter=50000)
+    ctl = LinearMPC(model_fn, [W, W], [lim, lim], 8, DT, DT, preview=pv, el0=0.0, eps=1e-9, max_iter=50000, form=form)
     # a reference at rest: x_ref constant, u_ff = -d; the residuals vanish
     w = np.zeros((9, 6))
     w[:, 0] = 0.3
@@ -154,15 +159,16 @@ def closed_loop(ctl: LinearMPC, pv: Preview, n: int, x0: list[np.ndarray], dist=
     return np.array(us), np.array(raws), np.array(err)
 
 
+@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("rate_limit", [None, 2.0e4])
-def test_torque_limit_never_exceeded(rate_limit):
+def test_torque_limit_never_exceeded(rate_limit, form):
     """A 0.002 rad (400 arcsec) elevation offset at the start saturates the elevation drive:
     the QP's own solutions stay inside the limit (to the solver tolerance), the applied
     torque exactly, and the limit is reached (an unconstrained law would ask ~1e4 N m)."""
     tmax = 150.0
     lim = [AxisLimits(torque=2000.0, speed=0.5, torque_rate=rate_limit), AxisLimits(torque=tmax, speed=0.5, torque_rate=rate_limit)]
     pv = sine_preview()
-    ctl = LinearMPC(model_fn, [W, W], lim, 20, DT, DT, preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7])
+    ctl = LinearMPC(model_fn, [W, W], lim, 20, DT, DT, preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7], form=form)
     x0 = [np.array([0.0, 0.05]), np.array([0.502, 0.035])]
     us, raws, err = closed_loop(ctl, pv, 1500, x0)
     tol = 5e-3 * W.torque  # OSQP absolute tolerance 1e-3 on the torque scaled by W.torque, x5
@@ -178,14 +184,15 @@ def test_torque_limit_never_exceeded(rate_limit):
     assert np.abs(err[-200:, 1]).max() < 1 * ARCSEC
 
 
-def test_inplace_update_equals_rebuild():
+@pytest.mark.parametrize("form", FORMS)
+def test_inplace_update_equals_rebuild(form):
     """J_az(el) changes: the QP updated in place (Ax_idx, Px_idx) equals the QP built from
     scratch at the new elevation: same matrices, same solution."""
     lim = AxisLimits(torque=2000.0, speed=0.5, torque_rate=1e5, error_soft=5 * ARCSEC)
     pv = sine_preview()
     el1 = math.radians(60.0)
-    a = LinearMPC(model_fn, [W, W], [lim, lim], 15, DT, DT, preview=pv, el0=0.0, eps=1e-9, max_iter=20000)
-    b = LinearMPC(model_fn, [W, W], [lim, lim], 15, DT, DT, preview=pv, el0=el1, eps=1e-9, max_iter=20000)
+    a = LinearMPC(model_fn, [W, W], [lim, lim], 15, DT, DT, preview=pv, el0=0.0, eps=1e-9, max_iter=20000, form=form)
+    b = LinearMPC(model_fn, [W, W], [lim, lim], 15, DT, DT, preview=pv, el0=el1, eps=1e-9, max_iter=20000, form=form)
     assert not np.allclose(a.qp.A.toarray(), b.qp.A.toarray())  # the elevations differ
     a._set_axis0(a._key(el1))
     assert a.stats.updates == 1 and a.stats.rebuilds == 0
@@ -199,15 +206,16 @@ def test_inplace_update_equals_rebuild():
     assert pa.ok and pb.ok
     assert np.allclose(pa.u, pb.u, atol=1e-4)
     # and the updated solver is not the el = 0 one: solving at el = 0 differs
-    c = LinearMPC(model_fn, [W, W], [lim, lim], 15, DT, DT, preview=pv, el0=0.0, eps=1e-9, max_iter=20000)
+    c = LinearMPC(model_fn, [W, W], [lim, lim], 15, DT, DT, preview=pv, el0=0.0, eps=1e-9, max_iter=20000, form=form)
     pc = c.plan(w, xh, np.array([10.0, -5.0]), np.array([0.0, 0.0]))
     assert np.abs(pc.u[0] - pa.u[0]).max() > 1.0
 
 
-def test_failed_solves_use_the_shifted_plan_then_the_fallback():
+@pytest.mark.parametrize("form", FORMS)
+def test_failed_solves_use_the_shifted_plan_then_the_fallback(form):
     lim = AxisLimits(torque=2000.0, speed=0.5)
     pv = sine_preview()
-    ctl = LinearMPC(model_fn, [W, W], [lim, lim], 10, DT, DT, preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7])
+    ctl = LinearMPC(model_fn, [W, W], [lim, lim], 10, DT, DT, preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7], form=form)
     x0 = [np.array([0.0, 0.05]), np.array([0.5, 0.035])]
     closed_loop(ctl, pv, 50, x0)  # a good plan exists
     assert ctl.stats.failures == 0
@@ -236,3 +244,26 @@ def test_registry_makes_the_mpc_of_a_design(tushev):
     assert ctl.stats.solves == 3 and ctl.stats.failures == 0
     assert np.all(us[: ctl.decim] == us[0])  # held over one MPC period
     assert np.all(us[ctl.decim] < 0)  # 1 urad too far: it pulls back
+
+
+@pytest.mark.parametrize("soft", [None, 5.0 * ARCSEC])
+def test_condensed_and_sparse_forms_solve_the_same_qp(soft):
+    """The condensed QP (states eliminated) and the sparse one (states as variables) are one
+    problem: with the torque, speed, torque-rate limits and the soft error bound all in
+    play (a 20 arcsec offset saturates both drives), both reach the same plan, and it is
+    not the unconstrained one."""
+    lim = [AxisLimits(torque=300.0, speed=0.5, torque_rate=5e4, error_soft=soft), AxisLimits(torque=60.0, speed=0.5, torque_rate=5e4, error_soft=soft)]
+    pv = sine_preview()
+    N = 15
+    ctls = [LinearMPC(model_fn, [W, W], lim, N, DT, DT, preview=pv, el0=0.5, eps=1e-9, max_iter=50000, form=f) for f in FORMS]
+    w = pv.window(2.0, N + 1, 1)
+    xh = np.concatenate([[w[0, 0] + 20 * ARCSEC, w[0, 1]], [w[0, 3] - 20 * ARCSEC, w[0, 4] + 1e-4]])
+    d, u_prev = np.array([20.0, -8.0]), np.array([-150.0, 40.0])
+    plans = [c.plan(w, xh, d, u_prev) for c in ctls]
+    assert all(p.ok for p in plans)
+    assert np.abs(plans[0].u - plans[1].u).max() < 1e-5 * np.abs(plans[1].u).max()
+    assert np.abs(plans[1].u[1]).max() == pytest.approx(60.0, rel=1e-4)  # the elevation limit is active
+    assert abs(plans[1].u[0, 0] - u_prev[0]) == pytest.approx(5e4 * DT, rel=1e-4)  # and the rate limit
+    if soft is not None:  # the error bound is exceeded early in the plan: its slacks are in use
+        slack = plans[0].z.reshape(2, -1)[:, N:]
+        assert slack.max() > 1.0

@@ -859,6 +859,9 @@ class MpcSection:
     el_update_deg: float = param(0.5, unit="deg", doc="elevation step at which J_az(el) updates the azimuth QP", gt=0)
     osqp_eps: float = param(1.0e-3, doc="OSQP absolute tolerance eps_abs on the scaled problem (eps_rel = 0)", gt=0, lt=1)
     osqp_max_iter: int = param(200, doc="OSQP iteration limit per solve", ge=1)
+    qp_form: Literal["condensed", "sparse"] = param(
+        "condensed", doc="QP the OSQP MPC solves: condensed (moves only) or sparse (states and moves); the same problem"
+    )
     nmpc_solver: Literal["sqpmethod", "ipopt"] = param("sqpmethod", doc="NLP solver of the NMPC")
     nmpc_qpsol: Literal["qrqp", "osqp"] = param("qrqp", doc="QP solver inside sqpmethod")
     nmpc_tol: float = param(1.0e-6, doc="NLP tolerance (scaled problem)", gt=0, lt=1)
