@@ -466,3 +466,122 @@ def test_a_drive_too_weak_for_the_target_exits_2_with_one_line_and_keeps_the_res
     rc = main(["simulate", str(p), "--out", str(tmp_path / "o"), "--quiet", "--no-limits", "--force",
                "--allow-saturation"])
     assert rc == 0
+
+
+# --------------------------------------------------------------------------------------
+# Python-stepped controllers (MPC): the plant advanced over held torques in one call
+# --------------------------------------------------------------------------------------
+def _held(ctl):
+    """The controller with the hold rule of a controller that solves every ``decim``-th sample
+    and holds the torque in between unless in fallback (as the MPCs do), unless it states
+    its own :meth:`hold_periods`."""
+    from seadrive.controllers import Controller
+
+    if type(ctl).hold_periods is not Controller.hold_periods:
+        return ctl
+
+    class Held(type(ctl)):
+        def hold_periods(self):
+            if self._in_fallback and self.fallback is not None:
+                return 1
+            return self.decim - (self._k - 1) % self.decim
+
+    ctl.__class__ = Held
+    return ctl
+
+
+@pytest.fixture(scope="module")
+def mpc_sim(tushev_path):
+    from seadrive.config import load_design
+    from seadrive.controllers import make_controller
+    from seadrive.simulate import Simulator
+
+    d = _short(load_design(tushev_path.parent / "tushev2015_mpc.toml"), 1.0, 0.5)
+    return Simulator(d, _held(make_controller(d, "mpc")))
+
+
+def test_held_torque_fast_path_equals_sample_by_sample_for_the_mpc(mpc_sim):
+    """The MPC (500 Hz, held over 4 drive periods) on the real plant: advancing the plant over
+    each held torque in one call (compiled driver, and mapaccum in the CasADi VM) gives the
+    sample-by-sample time series bit for bit, with a quarter of the plant calls. Each run
+    starts from the same never-run controller (a fork of this process)."""
+    from seadrive.simulate import _in_fork, _single_target, rollout_python
+
+    sim = mpc_sim
+    assert sim.controller.decim == 4 and sim._lib is not None
+    tgt, _ = _single_target(sim.design)
+    inp = sim.inputs(tgt)
+    ref = inp["ref"]
+    x0 = sim.plant.x0(float(ref.az[0]), float(ref.el[0]), float(ref.az_rate[0]), float(ref.el_rate[0]))
+
+    def run(**kw):
+        ro = rollout_python(sim.spec, sim.controller, x0, inp["w"], inp["y_ext"], **kw)
+        return ro, sim.controller.stats.solves, sim.controller.stats.fallback
+
+    slow, n_solves, n_fb = _in_fork(lambda: run(hold=False))
+    n = slow.t.size
+    assert n == 2000 and n_solves == 500 and slow.info["plant_calls"] == n
+    for lib in (sim._lib, None):
+        fast, s2, fb2 = _in_fork(lambda: run(lib=lib))  # noqa: B023 (called at once)
+        assert fast.backend == ("python+c" if lib is not None else "python+vm")
+        assert (s2, fb2) == (n_solves, n_fb)
+        assert fast.info["plant_calls"] <= n // 4 + n_fb and fast.info["broken_holds"] == 0
+        for name in ("x", "u", "u_cmd", "x_end"):
+            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=1e-12, atol=0)
+    # the run is not trivial: the MPC tracks the moving reference (< 10 arcsec on both axes)
+    ia, ie = sim.plant.index("az"), sim.plant.index("el")
+    assert np.max(np.abs(slow.x[:, ia] - ref.az)) < 10 * ARC and np.max(np.abs(slow.x[:, ie] - ref.el)) < 10 * ARC
+    assert np.ptp(ref.az) > 100 * ARC
+
+
+def test_a_broken_hold_promise_costs_time_not_results(tushev, cascade):
+    """A controller that promises 5 held periods but changes its torque at every sample (the
+    cascade stepped from Python): the fast path notices each broken promise, advances the
+    plant again from there and gives the sample-by-sample result."""
+    from seadrive.controllers import Controller
+    from seadrive.simulate import Simulator, _single_target, rollout_python
+
+    class Liar(Controller):
+        name = "liar"
+        dt = cascade.dt
+
+        def reset(self):
+            cascade.reset()
+
+        def step(self, m):
+            return cascade.step(m)
+
+        def hold_periods(self):
+            return 5
+
+    d = _short(tushev, 0.2, 0.1)
+    sim = Simulator(d, Liar())
+    tgt, _ = _single_target(d)
+    inp = sim.inputs(tgt)
+    ref = inp["ref"]
+    x0 = sim.plant.x0(float(ref.az[0]), float(ref.el[0]), float(ref.az_rate[0]), float(ref.el_rate[0]))
+    slow = rollout_python(sim.spec, sim.controller, x0, inp["w"], inp["y_ext"], hold=False)
+    fast = rollout_python(sim.spec, sim.controller, x0, inp["w"], inp["y_ext"], lib=sim._lib)
+    assert fast.info["broken_holds"] > 0.9 * slow.t.size  # torque changes at (nearly) every sample
+    for name in ("x", "u", "u_cmd", "x_end"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=1e-12, atol=0)
+
+
+def test_grid_with_a_python_stepped_controller_equals_single_runs(mpc_sim, tmp_path):
+    """`--grid` with the MPC: three points on two processes (one runs two); each point equals a
+    single run of a never-run controller (the worker runs every point from a pristine
+    controller, so the result does not depend on which points a process ran before)."""
+    from seadrive.config import Range
+    from seadrive.simulate import _in_fork, _point_doc, run_grid
+
+    d = mpc_sim.design
+    d = dc.replace(d, study=dc.replace(d.study, az_deg=Range(0, 80, 40), el_deg=Range(30, 30, 30)))
+    doc = run_grid(d, tmp_path, controller="mpc", workers=2, quiet=True)
+    assert doc["controller"] == "mpc"
+    pts = {json.loads(p.read_text())["az_deg"]: json.loads(p.read_text())
+           for p in (tmp_path / "simulate_grid_points").rglob("*.json")}
+    assert sorted(pts) == [0, 40, 80] and all(p["controller_stats"]["solves"] == 500 for p in pts.values())
+    for j, az in enumerate((0, 40, 80)):
+        one = _in_fork(_point_doc, mpc_sim, az, 30)["pointing_error_arcsec"]["los"]
+        assert doc["pointing_error_arcsec"]["los"]["rms"][0][j] == pytest.approx(one["rms"], rel=1e-12)
+        assert doc["pointing_error_arcsec"]["los"]["max"][0][j] == pytest.approx(one["max"], rel=1e-12)

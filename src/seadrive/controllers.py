@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .config import Design, DesignError
 
@@ -45,6 +45,7 @@ __all__ = [
     "SymbolicController",
     "CascadeController",
     "friction_feedforward_sx",
+    "friction_feedforward",
     "register",
     "make_controller",
     "available_controllers",
@@ -115,6 +116,21 @@ class Controller(ABC):
     @abstractmethod
     def step(self, m: Measurement) -> NDArray[np.float64]:
         """One sample: the measurement in, the torque commands ``[az, el]`` (N m) out."""
+
+    def hold_periods(self) -> int:
+        """Drive periods, counted from the sample just stepped, over which the torque the last
+        :meth:`step` returned stays as it is whatever the measurements in between (optional).
+
+        Asked by the simulator right after each :meth:`step`. ``h > 1`` promises that the
+        next ``h - 1`` calls of :meth:`step` return the same torque (a controller solving
+        every ``decim``-th sample and holding in between, as the MPCs do unless in
+        fallback). The simulator then advances the plant ``h`` periods in one compiled call
+        and afterwards still calls :meth:`step` at each of those samples with the exact
+        measurement it would have seen; a broken promise only costs time (the plant is
+        advanced again from that sample), never a different result. Default 1: every
+        sample may change the torque.
+        """
+        return 1
 
 
 class SymbolicController(Controller):
@@ -262,11 +278,25 @@ def friction_feedforward_sx(loads, angle, rate, band: float, scale: float = 1.0)
     from .plant import friction_factor_sx
 
     fac = friction_factor_sx(angle, loads.nonuniformity_deg, loads.nonuniformity_factor)
+    return _friction_ff(loads, fac, rate, band, scale, ca.exp, ca.tanh)
+
+
+def friction_feedforward(loads, angle: ArrayLike, rate: ArrayLike, band: float, scale: float = 1.0) -> NDArray[np.float64]:
+    """:func:`friction_feedforward_sx` for numpy arrays (N m; angle in rad, rate and band in
+    rad/s); the angle factor by :func:`seadrive.disturbances.friction_factor`, the same
+    interpolation."""
+    from .disturbances import friction_factor
+
+    fac = friction_factor(angle, loads.nonuniformity_deg, loads.nonuniformity_factor)
+    return _friction_ff(loads, fac, np.asarray(rate, float), band, scale, np.exp, np.tanh)
+
+
+def _friction_ff(loads, fac, rate, band: float, scale: float, exp, tanh):
     fc = loads.dry_friction_nm * fac
     fs = loads.static_nm * fac
     vs = math.radians(loads.stribeck_speed_deg_s)
-    level = fc + (fs - fc) * ca.exp(-((rate / vs) ** 2))
-    return scale * (level * ca.tanh(rate / band) + loads.viscous_nm_s_rad * rate)
+    level = fc + (fs - fc) * exp(-((rate / vs) ** 2))
+    return scale * (level * tanh(rate / band) + loads.viscous_nm_s_rad * rate)
 
 
 _PARAMS = ("kv", "wi", "kp", "wpi", "a_speed", "b_q", "inertia", "n_b0", "n_b1", "n_b2", "n_a1", "n_a2", "tau_f")

@@ -62,6 +62,8 @@ __all__ = [
     "rollout_python",
     "cache_dir",
     "compile_rollout",
+    "plant_hold_function",
+    "compile_hold",
     "ins_error",
     "measured_motion",
     "series_on_grid",
@@ -271,7 +273,74 @@ CASADI_SYMBOL_EXPORT int seadrive_rollout(const double* z0, const double* E, lon
 }
 """
 
+_HOLD_DRIVER = r"""
+/* seadrive driver: advance the plant n periods under one held torque u. */
+CASADI_SYMBOL_EXPORT int seadrive_hold(const double* x0, const double* W, const double* u, long long n,
+                                       double* X, double* A) {
+  const casadi_real* arg[%(sz_arg)d + 1];
+  casadi_real* res[%(sz_res)d + 1];
+  casadi_int iw[%(sz_iw)d + 1];
+  casadi_real w[%(sz_w)d + 1];
+  const double* xk = x0;
+  long long k;
+  for (k = 0; k < n; ++k) {
+    arg[0] = xk;
+    arg[1] = u;
+    arg[2] = W + k * %(n_w)d;
+    arg[3] = W + (k + 1) * %(n_w)d;
+    res[0] = X + k * %(n_x)d;
+    res[1] = A + k * 2;
+    if (seadrive_plant(arg, res, iw, w, 0)) return (int)(k + 1);
+    xk = res[0];
+  }
+  return 0;
+}
+"""
+
 _LIBS: dict[str, ctypes.CDLL] = {}
+
+
+def _compile_c(fn: ca.Function, driver: str, symbol: str, argtypes: list, cflags: tuple[str, ...]) -> ctypes.CDLL:
+    """C of ``fn`` plus a driver (``driver % sizes``), compiled once (cached by the SHA-256 of
+    the source under :func:`cache_dir`), loaded; ``symbol`` gets ``argtypes`` and an ``int``
+    result."""
+    cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+    cg.add(fn)
+    src = cg.dump() + driver % {
+        "sz_arg": fn.sz_arg(),
+        "sz_res": fn.sz_res(),
+        "sz_iw": fn.sz_iw(),
+        "sz_w": fn.sz_w(),
+        "n_e": fn.size1_in(1),
+        "n_z": fn.size1_in(0),
+        "n_x": fn.size1_in(0),
+        "n_w": fn.size1_in(fn.n_in() - 1),
+        "n_out": fn.size1_out(fn.n_out() - 1),
+    }
+    cc = os.environ.get("CC", "gcc")
+    key = hashlib.sha256((src + cc + " ".join(cflags)).encode()).hexdigest()[:24]
+    if key in _LIBS:
+        return _LIBS[key]
+    folder = cache_dir()
+    so = folder / f"loop_{key}.so"
+    if not so.exists():
+        if shutil.which(cc) is None:
+            raise RuntimeError(f"no C compiler {cc!r} on PATH")
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            c_file = Path(tmp) / "loop.c"
+            c_file.write_text(src)
+            out = Path(tmp) / "loop.so"
+            cmd = [cc, *cflags, "-fPIC", "-shared", "-o", str(out), str(c_file), "-lm"]
+            r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if r.returncode != 0:
+                raise RuntimeError(f"compiling the closed loop failed: {r.stderr.strip()[:500]}")
+            os.replace(out, so)  # atomic: concurrent processes never load half a library
+    lib = ctypes.CDLL(str(so))
+    f = getattr(lib, symbol)
+    f.argtypes = argtypes
+    f.restype = ctypes.c_int
+    _LIBS[key] = lib
+    return lib
 
 
 def compile_rollout(fn: ca.Function, *, cflags: tuple[str, ...] = ("-O2",)) -> ctypes.CDLL:
@@ -294,41 +363,31 @@ def compile_rollout(fn: ca.Function, *, cflags: tuple[str, ...] = ("-O2",)) -> c
     RuntimeError
         When no C compiler is found or compilation fails.
     """
-    cg = ca.CodeGenerator("seadrive_period.c", {"with_header": False})
-    cg.add(fn)
-    src = cg.dump() + _DRIVER % {
-        "sz_arg": fn.sz_arg(),
-        "sz_res": fn.sz_res(),
-        "sz_iw": fn.sz_iw(),
-        "sz_w": fn.sz_w(),
-        "n_e": fn.size1_in(1),
-        "n_z": fn.size1_in(0),
-        "n_out": fn.size1_out(1),
-    }
-    cc = os.environ.get("CC", "gcc")
-    key = hashlib.sha256((src + cc + " ".join(cflags)).encode()).hexdigest()[:24]
-    if key in _LIBS:
-        return _LIBS[key]
-    folder = cache_dir()
-    so = folder / f"loop_{key}.so"
-    if not so.exists():
-        if shutil.which(cc) is None:
-            raise RuntimeError(f"no C compiler {cc!r} on PATH")
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            c_file = Path(tmp) / "loop.c"
-            c_file.write_text(src)
-            out = Path(tmp) / "loop.so"
-            cmd = [cc, *cflags, "-fPIC", "-shared", "-o", str(out), str(c_file), "-lm"]
-            r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            if r.returncode != 0:
-                raise RuntimeError(f"compiling the closed loop failed: {r.stderr.strip()[:500]}")
-            os.replace(out, so)  # atomic: concurrent processes never load half a library
-    lib = ctypes.CDLL(str(so))
     dp = ctypes.POINTER(ctypes.c_double)
-    lib.seadrive_rollout.argtypes = [dp, dp, ctypes.c_longlong, dp, dp]
-    lib.seadrive_rollout.restype = ctypes.c_int
-    _LIBS[key] = lib
-    return lib
+    return _compile_c(fn, _DRIVER, "seadrive_rollout", [dp, dp, ctypes.c_longlong, dp, dp], cflags)
+
+
+def plant_hold_function(spec: LoopSpec) -> ca.Function:
+    """``Function('seadrive_plant', [x, u, w0, w1], [x_next, angles_next])``: one plant period
+    (:func:`plant_period_function`) and the encoders' (unquantised) angles at its end."""
+    pp = plant_period_function(spec)
+    x = ca.SX.sym("x", spec.n_x)
+    u = ca.SX.sym("u", 2)
+    w0 = ca.SX.sym("w0", spec.n_w)
+    w1 = ca.SX.sym("w1", spec.n_w)
+    xn = pp(x, u, w0, w1)
+    return ca.Function("seadrive_plant", [x, u, w0, w1], [xn, spec.encoder(xn)],
+                       ["x", "u", "w0", "w1"], ["x_next", "angles_next"])
+
+
+def compile_hold(spec: LoopSpec, *, cflags: tuple[str, ...] = ("-O2",)) -> ctypes.CDLL:
+    """The plant of ``spec`` compiled with a driver that advances it ``n`` periods under one
+    held torque: ``seadrive_hold(x0, W, u, n, X, A)`` (``W``: rows ``w_k .. w_k+n``; ``X``,
+    ``A``: the ``n`` states and encoder angles after each period). Cached like
+    :func:`compile_rollout`; raises ``RuntimeError`` when compilation fails."""
+    vp = ctypes.c_void_p
+    return _compile_c(plant_hold_function(spec), _HOLD_DRIVER, "seadrive_hold",
+                      [vp, vp, vp, ctypes.c_longlong, vp, vp], cflags)
 
 
 def _ptr(a: NDArray[np.float64]):
@@ -350,7 +409,9 @@ class Rollout:
     u, u_cmd
         Applied (clipped) and commanded torques over ``[t_k, t_k+1)``, ``(n, 2)`` (N m).
     backend
-        ``"c"``, ``"vm"`` or ``"python"``.
+        ``"c"``, ``"vm"``; a Python-stepped controller: ``"python+c"`` / ``"python+vm"`` (the
+        plant advanced over held torques, compiled or in the VM) or ``"python"`` (sample by
+        sample).
     """
 
     t: NDArray[np.float64]
@@ -454,6 +515,42 @@ def rollout(
     )
 
 
+class _HeldPlant:
+    """Advance the plant ``h`` periods under one held torque in one call: the compiled
+    :func:`compile_hold` driver, else CasADi ``mapaccum`` of the period in the VM."""
+
+    def __init__(self, spec: LoopSpec, lib: ctypes.CDLL | None, W: NDArray[np.float64],
+                 X: NDArray[np.float64], A: NDArray[np.float64]) -> None:
+        self.spec, self.lib, self.W, self.X, self.A = spec, lib, W, X, A
+        self.u = np.zeros(2)
+        self.calls = 0
+        if lib is not None:
+            self._f = lib.seadrive_hold
+            self._pw, self._px, self._pa, self._pu = (int(a.ctypes.data) for a in (W, X, A, self.u))
+            self._sw, self._sx = 8 * W.shape[1], 8 * X.shape[1]
+        else:
+            self._fn = plant_hold_function(spec)
+            self._maps: dict[int, ca.Function] = {}
+
+    def __call__(self, k: int, h: int, u: NDArray[np.float64]) -> None:
+        """States and encoder angles after periods ``k .. k+h-1`` into rows ``k+1 .. k+h``."""
+        self.calls += 1
+        if self.lib is not None:
+            self.u[:] = u
+            rc = self._f(self._px + k * self._sx, self._pw + k * self._sw, self._pu, h,
+                         self._px + (k + 1) * self._sx, self._pa + (k + 1) * 16)
+            if rc != 0:
+                raise RuntimeError(f"plant period failed at sample {k + rc - 1}")
+            return
+        f = self._maps.get(h)
+        if f is None:
+            f = self._maps[h] = self._fn.mapaccum("hold", h)
+        xs, angs = f(self.X[k], np.tile(np.asarray(u, float)[:, None], (1, h)), self.W[k : k + h].T,
+                     self.W[k + 1 : k + h + 1].T)
+        self.X[k + 1 : k + h + 1] = np.asarray(xs).T
+        self.A[k + 1 : k + h + 1] = np.asarray(angs).T
+
+
 def rollout_python(
     spec_plant: LoopSpec,
     controller,
@@ -461,16 +558,28 @@ def rollout_python(
     w: NDArray[np.float64],
     y_ext: NDArray[np.float64],
     t0: float = 0.0,
+    *,
+    hold: bool = True,
+    lib: ctypes.CDLL | None = None,
 ) -> Rollout:
     """Closed loop with a Python :class:`~seadrive.controllers.Controller` (e.g. MPC).
 
     Same period as :func:`period_function` (quantisation, delay, clipping, RK4), but the
-    controller's ``step`` is called from Python once per sample; the plant period is one
-    CasADi call. ``spec_plant.ctrl`` is ignored (any function of the right sizes).
+    controller's ``step`` is called from Python once per sample. ``spec_plant.ctrl`` is
+    ignored (any function of the right sizes).
+
+    With ``hold`` (default) the plant is advanced, after each ``step``, by the
+    :meth:`~seadrive.controllers.Controller.hold_periods` the controller says its torque
+    holds, in one call (the compiled :func:`compile_hold` driver ``lib``, else ``mapaccum``
+    in the CasADi VM); ``step`` is then called at each of those samples with the
+    measurement it would have seen sample by sample (encoder angles quantised and delayed
+    from the states the call produced). If a torque differs from the promised one, the
+    plant is advanced again from that sample: the result is the sample-by-sample one
+    either way (``info`` counts plant calls and broken promises). ``hold=False``: one
+    plant-period call in the VM per sample (the reference path).
     """
     from .controllers import Measurement
 
-    pp = plant_period_function(spec_plant)
     w = np.asarray(w, float)
     y_ext = np.asarray(y_ext, float)
     n = y_ext.shape[0]
@@ -479,8 +588,8 @@ def rollout_python(
     q = spec_plant.encoder_step
     lim = np.asarray(spec_plant.torque_limit, float)
     m = spec_plant.delay_samples
+    dt = spec_plant.dt
     x = np.asarray(x0, float).reshape(-1).copy()
-    X = np.empty((n, x.size))
     U = np.empty((n, 2))
     UC = np.empty((n, 2))
 
@@ -488,28 +597,88 @@ def rollout_python(
         a = np.asarray(spec_plant.encoder(xv), float).reshape(-1)
         return np.array([qi * np.floor(ai / qi + 0.5) if qi > 0 else ai for ai, qi in zip(a, q, strict=True)])
 
-    fifo = [read(x)] * m
     controller.reset()
-    dt = spec_plant.dt
-    for k in range(n):
-        X[k] = x
-        r = read(x)
-        if m:
-            seen = fifo.pop(0)
-            fifo.append(r)
-        else:
-            seen = r
-        ye = y_ext[k]
-        meas = Measurement(
-            t=t0 + k * dt, angle=seen, gyro=ye[0:3], ref_angle=ye[3:5], ref_rate=ye[5:7], ref_accel=ye[7:9]
+    if not hold:
+        pp = plant_period_function(spec_plant)
+        X = np.empty((n, x.size))
+        fifo = [read(x)] * m
+        for k in range(n):
+            X[k] = x
+            r = read(x)
+            if m:
+                seen = fifo.pop(0)
+                fifo.append(r)
+            else:
+                seen = r
+            ye = y_ext[k]
+            meas = Measurement(
+                t=t0 + k * dt, angle=seen, gyro=ye[0:3], ref_angle=ye[3:5], ref_rate=ye[5:7], ref_accel=ye[7:9]
+            )
+            uc = np.asarray(controller.step(meas), float).reshape(-1)
+            u = np.clip(uc, -lim, lim)
+            UC[k] = uc
+            U[k] = u
+            x = np.asarray(pp(x, u, w[k], w[k + 1]), float).reshape(-1)
+        return Rollout(
+            t=t0 + np.arange(n) * dt, x=X, c=np.zeros((n, 0)), u=U, u_cmd=UC, x_end=x, backend="python",
+            info={"plant_calls": n, "broken_holds": 0},
         )
-        uc = np.asarray(controller.step(meas), float).reshape(-1)
-        u = np.clip(uc, -lim, lim)
-        UC[k] = uc
-        U[k] = u
-        x = np.asarray(pp(x, u, w[k], w[k + 1]), float).reshape(-1)
+
+    W = np.ascontiguousarray(w)
+    Xa = np.empty((n + 1, x.size))  # row k: the state at t_k
+    A = np.empty((n + 1, 2))  # row k: the encoder angles of row k, unquantised
+    Xa[0] = x
+    A[0] = np.asarray(spec_plant.encoder(x), float).reshape(-1)
+    qa = np.asarray(q, float)
+    ideal = qa <= 0  # ideal encoders read the angle itself
+    qs = np.where(ideal, 1.0, qa)
+    R = np.empty((n + 1, 2))  # quantised readings, filled as the rows are produced
+    R[0] = read(x)
+    advance = _HeldPlant(spec_plant, lib, W, Xa, A)
+    lo, hi = -lim, lim
+
+    def quantise(i0: int, i1: int) -> None:  # as read(): q * floor(a / q + 0.5), elementwise
+        a = A[i0:i1]
+        r = R[i0:i1]
+        np.multiply(qs, np.floor(a / qs + 0.5), out=r)
+        if ideal.any():
+            r[:, ideal] = a[:, ideal]
+
+    def measurement(k: int):
+        ye = y_ext[k]
+        return Measurement(t=t0 + k * dt, angle=R[max(k - m, 0)].copy(), gyro=ye[0:3], ref_angle=ye[3:5],
+                           ref_rate=ye[5:7], ref_accel=ye[7:9])
+
+    broken = 0
+    k = 0
+    stepped = False  # the controller already stepped at k (a broken promise)
+    while k < n:
+        if not stepped:
+            uc = np.asarray(controller.step(measurement(k)), float).reshape(-1)
+            UC[k] = uc
+            np.minimum(np.maximum(uc, lo), hi, out=U[k])  # = np.clip(uc, -lim, lim)
+        u = U[k]
+        h = max(1, min(int(controller.hold_periods()), n - k))
+        advance(k, h, u)
+        quantise(k + 1, k + h + 1)
+        stepped = False
+        u0, u1 = u[0], u[1]
+        for j in range(k + 1, k + h):
+            uc = np.asarray(controller.step(measurement(j)), float).reshape(-1)
+            UC[j] = uc
+            uj = U[j]
+            np.minimum(np.maximum(uc, lo), hi, out=uj)
+            if not (uj[0] == u0 and uj[1] == u1):  # not the promised torque: advance again from j
+                broken += 1
+                stepped = True
+                k = j
+                break
+        else:
+            k += h
     return Rollout(
-        t=t0 + np.arange(n) * dt, x=X, c=np.zeros((n, 0)), u=U, u_cmd=UC, x_end=x, backend="python"
+        t=t0 + np.arange(n) * dt, x=Xa[:n], c=np.zeros((n, 0)), u=U, u_cmd=UC, x_end=Xa[n].copy(),
+        backend="python+" + ("c" if lib is not None else "vm"),
+        info={"plant_calls": advance.calls, "broken_holds": broken},
     )
 
 
@@ -1048,9 +1217,9 @@ class Simulator:
         )
         self._fn = period_function(self.spec)
         self._lib = None
-        if self.symbolic and self.backend in ("auto", "c"):
-            try:
-                self._lib = compile_rollout(self._fn)
+        if self.backend in ("auto", "c"):
+            try:  # the whole loop, or for a Python-stepped controller the plant's hold driver
+                self._lib = compile_rollout(self._fn) if self.symbolic else compile_hold(self.spec)
             except RuntimeError as exc:
                 if self.backend == "c":
                     raise
@@ -1153,7 +1322,7 @@ class Simulator:
             prep = getattr(self.controller, "prepare", None)
             if prep is not None:
                 prep(ref)
-            ro = rollout_python(self.spec, self.controller, x0, inp["w"], inp["y_ext"])
+            ro = rollout_python(self.spec, self.controller, x0, inp["w"], inp["y_ext"], lib=self._lib)
         t_loop = time.perf_counter() - t1
         ia, ie = self.plant.index("az"), self.plant.index("el")
         az, el = ro.x[:, ia], ro.x[:, ie]
@@ -1357,7 +1526,57 @@ def _point_doc(sim: Simulator, az_deg: float, el_deg: float) -> dict:
     doc = r.to_dict()
     doc["az_deg"], doc["el_deg"] = az_deg, el_deg
     doc["loop_s"] = r.info["loop_s"]
+    stats = getattr(sim.controller, "stats", None)  # e.g. the MPC's solves, failures, fallback
+    if hasattr(stats, "to_dict"):
+        doc["controller_stats"] = stats.to_dict()
     return doc
+
+
+def _in_fork(fn, *args):
+    """``fn(*args)`` in a forked child of this process; its result (or exception) comes back
+    pickled through a pipe. The child starts from this process' objects as they are now and
+    whatever it changes dies with it."""
+    import pickle
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover (the child; coverage does not follow it)
+        code = 0
+        try:
+            os.close(r)
+            try:
+                data = pickle.dumps((True, fn(*args)))
+            except BaseException as exc:  # noqa: BLE001 (handed to the parent)
+                try:
+                    data = pickle.dumps((False, exc))
+                except Exception:  # noqa: BLE001
+                    data = pickle.dumps((False, RuntimeError(repr(exc))))
+            with os.fdopen(w, "wb") as f:
+                f.write(data)
+        except BaseException:  # noqa: BLE001
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(w)
+    with os.fdopen(r, "rb") as f:
+        data = f.read()
+    _, status = os.waitpid(pid, 0)
+    if not data:
+        raise RuntimeError(f"grid point process {pid} died (wait status {status})")
+    ok, val = pickle.loads(data)
+    if not ok:
+        raise val
+    return val
+
+
+def _grid_point(sim: Simulator, az_deg: float, el_deg: float) -> dict:
+    """One grid point. A controller stepped from Python runs it in a fork of the process holding
+    the never-run controller: every point starts from the same controller state whichever
+    points its process ran before (``reset()`` of a controller need not restore everything,
+    e.g. the adapted step size of a QP solver), so the grid equals single runs bit for bit."""
+    if not sim.symbolic and hasattr(os, "fork"):
+        return _in_fork(_point_doc, sim, az_deg, el_deg)
+    return _point_doc(sim, az_deg, el_deg)
 
 
 def _grid_worker(az_deg: float, el_deg: float) -> dict:
@@ -1365,7 +1584,7 @@ def _grid_worker(az_deg: float, el_deg: float) -> dict:
     if sim is None:  # spawned worker: build once per process
         sim = _WORKER["sim"] = Simulator(_WORKER["design"], _WORKER["controller"],
                                          variable_inertia=_WORKER["variable_inertia"])
-    return _point_doc(sim, az_deg, el_deg)
+    return _grid_point(sim, az_deg, el_deg)
 
 
 def _grid_init(design: Design, controller, variable_inertia) -> None:
@@ -1445,7 +1664,7 @@ def run_grid(design: Design, folder: Path, *, controller=None, variable_inertia:
 
     if workers <= 1 or len(todo) <= 1:
         for a, e in todo:
-            store(a, e, _point_doc(sim0, a, e))
+            store(a, e, _grid_point(sim0, a, e))
     else:
         methods = mp.get_all_start_methods()
         ctx = mp.get_context("fork" if "fork" in methods else "spawn")
