@@ -159,7 +159,7 @@ class PythonControlMPC:
         qp = ctl.qp
         w = ctl.window(m)
         xs, ds = ctl.observer.update(m.angle, ctl._u, w[0])
-        e0, e1, ed, mx0, mxd, mu, mud = qp._maps
+        e0, e1, ed0, ed1, mx0, mxd, mu, mud = qp._maps
         x0s = xs * qp.inv_sx - (w[0] @ mx0 + ds @ mxd)
         uff0 = w[0] @ mu + ds * mud
         res = self.ocp.compute_trajectory(x0s, initial_guess=self.guess, return_states=False, print_summary=False)

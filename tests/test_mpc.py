@@ -255,7 +255,7 @@ def test_condensed_and_sparse_forms_solve_the_same_qp(soft):
     lim = [AxisLimits(torque=300.0, speed=0.5, torque_rate=5e4, error_soft=soft), AxisLimits(torque=60.0, speed=0.5, torque_rate=5e4, error_soft=soft)]
     pv = sine_preview()
     N = 15
-    ctls = [LinearMPC(model_fn, [W, W], lim, N, DT, DT, preview=pv, el0=0.5, eps=1e-9, max_iter=50000, form=f) for f in FORMS]
+    ctls = [LinearMPC(model_fn, [W, W], lim, N, DT, DT, preview=pv, el0=0.5, eps=1e-6, max_iter=100000, form=f) for f in FORMS]
     w = pv.window(2.0, N + 1, 1)
     xh = np.concatenate([[w[0, 0] + 20 * ARCSEC, w[0, 1]], [w[0, 3] - 20 * ARCSEC, w[0, 4] + 1e-4]])
     d, u_prev = np.array([20.0, -8.0]), np.array([-150.0, 40.0])
@@ -267,3 +267,74 @@ def test_condensed_and_sparse_forms_solve_the_same_qp(soft):
     if soft is not None:  # the error bound is exceeded early in the plan: its slacks are in use
         slack = plans[0].z.reshape(2, -1)[:, N:]
         assert slack.max() > 1.0
+
+
+def test_hold_periods_is_a_promise_the_controller_keeps():
+    """``hold_periods()`` after a step: the next h - 1 steps return the same torque, at the
+    MPC's decimation (4 drive periods per solve) and, once failed solves hand over to a
+    fallback that changes the torque every period, 1."""
+
+    class Ramp:
+        name = "ramp"
+
+        def __init__(self) -> None:
+            self.k = 0
+
+        def reset(self) -> None:
+            self.k = 0
+
+        def step(self, m):
+            self.k += 1
+            return np.array([float(self.k), -float(self.k)])
+
+    lim = AxisLimits(torque=2000.0, speed=0.5)
+    pv = sine_preview()
+    ctl = LinearMPC(lambda i, el: rigid(j_az(el) if i == 0 else J_EL, 4 * DT), [W, W], [lim, lim], 10, 4 * DT, DT,
+                    preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7], fallback=Ramp())
+    hs = []
+    orig = ctl.step
+
+    def step(m):
+        u = orig(m)
+        hs.append(ctl.hold_periods())
+        return u
+
+    ctl.step = step
+    x0 = [np.array([0.0, 0.05]), np.array([0.5, 0.035])]
+    us, _, _ = closed_loop(ctl, pv, 40, x0)
+    assert ctl.stats.failures == 0
+    assert hs[:8] == [4, 3, 2, 1, 4, 3, 2, 1]
+    for k, h in enumerate(hs):
+        assert np.all(us[k : k + h] == us[k])
+    ctl.qp.solver.update_settings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12)  # every solve fails from now on
+    hs.clear()
+    us, _, _ = closed_loop(ctl, pv, 80, x0)
+    assert ctl.stats.fallback > 0 and hs[-1] == 1
+    assert len(np.unique(us[-8:, 0])) == 8  # the fallback changes the torque every period
+    for k, h in enumerate(hs):
+        assert np.all(us[k : k + h] == us[k])
+
+
+def test_a_model_at_another_rate_is_refused():
+    """The MPC's models must be discrete at the MPC period: one at the drive period is a
+    clear error, not a controller that predicts 4x too slow."""
+    from seadrive.config import DesignError
+
+    lim = AxisLimits(torque=2000.0, speed=0.5)
+    with pytest.raises(DesignError, match="MPC period"):
+        LinearMPC(model_fn, [W, W], [lim, lim], 10, 4 * DT, DT)
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_a_run_after_reset_repeats_the_first(form):
+    """reset() forgets everything a run adapts (estimate, plans, warm start, OSQP's rho):
+    the same closed loop twice gives the same torques to the last bit."""
+    lim = AxisLimits(torque=2000.0, speed=0.5)
+    pv = sine_preview()
+    ctl = LinearMPC(model_fn, [W, W], [lim, lim], 12, DT, DT, preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7], form=form)
+    x0 = [np.array([0.0, 0.05]), np.array([0.5002, 0.035])]  # an offset: a transient, rho adapts
+    runs = []
+    for _ in range(2):
+        ctl.reset()
+        runs.append(closed_loop(ctl, pv, 300, x0, dist=lambda x: np.array([30.0, -20.0]))[0])
+    assert np.array_equal(runs[0], runs[1])

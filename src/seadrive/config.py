@@ -862,6 +862,12 @@ class MpcSection:
     qp_form: Literal["condensed", "sparse"] = param(
         "condensed", doc="QP the OSQP MPC solves: condensed (moves only) or sparse (states and moves); the same problem"
     )
+    friction_feedforward: bool = param(
+        False, doc="OSQP MPC: the [loads] friction model at the reference over the horizon as a known disturbance"
+    )
+    friction_ff_band_deg_s: float = param(
+        0.01, unit="deg/s", doc="the friction model's smooth sign: tanh(reference rate / band)", gt=0
+    )
     nmpc_solver: Literal["sqpmethod", "ipopt"] = param("sqpmethod", doc="NLP solver of the NMPC")
     nmpc_qpsol: Literal["qrqp", "osqp"] = param("qrqp", doc="QP solver inside sqpmethod")
     nmpc_tol: float = param(1.0e-6, doc="NLP tolerance (scaled problem)", gt=0, lt=1)

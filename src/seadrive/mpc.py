@@ -479,7 +479,8 @@ class _AxisData:
         e1 = mx / sx[:, None]
         self.e0 = e0[:, :3].T  # (3, n)
         self.e1 = e1[:, :3].T
-        self.ed = e0[:, 3] + e1[:, 3]  # (n,)
+        self.ed0 = e0[:, 3].copy()  # (n,): the disturbance of sample k
+        self.ed1 = e1[:, 3].copy()  # and of sample k + 1
         self.mx0 = e1[:, :3].T  # x_ref_0 / s_x = mx0' w_0 + mxd d
         self.mxd = e1[:, 3]
         self.mu = mu[:3]  # u_ff = mu' w + mud d
@@ -691,12 +692,9 @@ class MpcQP:
             self.u[r + na * N : r + 2 * na * N] = _INF
             self.l[r + 2 * na * N : r + 3 * na * N] = 0.0
             self.u[r + 2 * na * N : r + 3 * na * N] = _INF
+        self._lu0 = (self.l.copy(), self.u.copy())  # the bounds OSQP is set up with
         if self.setup_solver:
-            self.solver = osqp.OSQP()
-            self.solver.setup(self.P, self.q, self.A, self.l, self.u, **self.settings)
-            # the compiled solver: the wrapper's solve() builds a results namespace per call
-            # (~10 us); the hot path talks to the extension object directly
-            self._ext = self.solver._solver
+            self.setup_osqp()
         self._x_ws = np.zeros(self.nv)
         self._y_ws = np.zeros(self.nr)
         self._shift = self._shift_index()
@@ -710,6 +708,15 @@ class MpcQP:
         if self.rate:
             self.l_du = self.l[self.R_du : self.R_soft].reshape(N, na)
             self.u_du = self.u[self.R_du : self.R_soft].reshape(N, na)
+
+    def setup_osqp(self) -> None:
+        """A new OSQP solver on the current matrices (with the bounds of the build: every
+        sample writes its own)."""
+        self.solver = osqp.OSQP()
+        self.solver.setup(self.P, self.q, self.A, *self._lu0, **self.settings)
+        # the compiled solver: the wrapper's solve() builds a results namespace per call
+        # (~10 us); the hot path talks to the extension object directly
+        self._ext = self.solver._solver
 
     def _shift_index(self) -> tuple[NDArray, NDArray]:
         """Index arrays that shift a solution by one sample (the last sample repeated)."""
@@ -773,20 +780,24 @@ class MpcQP:
         x0s
             ``(n_total,)`` state estimate divided by the state scales (absolute).
         d
-            ``(n_axes,)`` disturbance estimates (N m).
+            ``(n_axes,)`` disturbance torques (N m), held over the horizon, or ``(N+1,
+            n_axes)``, one per sample (an estimate plus a modelled change, e.g. friction at
+            a velocity reversal ahead).
         u_prev
             ``(n_axes,)`` torques applied over the last sample (N m), for the rate limit.
         """
         N = self.N
-        e0, e1, ed, mx0, mxd, mu, mud = self._maps
+        e0, e1, ed0, ed1, mx0, mxd, mu, mud = self._maps
+        dk = np.broadcast_to(d, (N + 1, self.na))
         dyn = self.l_dyn
         np.matmul(w[:N], e0, out=dyn)
         dyn += w[1:] @ e1
-        dyn += d @ ed
-        np.subtract(x0s, w[0] @ mx0 + d @ mxd, out=self.l_x0)
+        dyn += dk[:N] @ ed0
+        dyn += dk[1:] @ ed1
+        np.subtract(x0s, w[0] @ mx0 + dk[0] @ mxd, out=self.l_x0)
         self.u[: self.R_u] = self.l[: self.R_u]
         uff = w[:N] @ mu
-        uff += d * mud
+        uff += dk[:N] * mud
         hi = self.u_u
         np.multiply(uff, -self.inv_su, out=hi)
         np.subtract(hi, self.tmax_s, out=self.l_u)
@@ -814,7 +825,8 @@ class MpcQP:
         nt, na = self.nt, self.na
         e0 = np.zeros((3 * na, nt))
         e1 = np.zeros((3 * na, nt))
-        ed = np.zeros((na, nt))
+        ed0 = np.zeros((na, nt))
+        ed1 = np.zeros((na, nt))
         mx0 = np.zeros((3 * na, nt))
         mxd = np.zeros((na, nt))
         mu = np.zeros((3 * na, na))
@@ -823,12 +835,13 @@ class MpcQP:
             o1, o2 = int(self.off[i]), int(self.off[i + 1])
             e0[3 * i : 3 * i + 3, o1:o2] = ad.e0
             e1[3 * i : 3 * i + 3, o1:o2] = ad.e1
-            ed[i, o1:o2] = ad.ed
+            ed0[i, o1:o2] = ad.ed0
+            ed1[i, o1:o2] = ad.ed1
             mx0[3 * i : 3 * i + 3, o1:o2] = ad.mx0
             mxd[i, o1:o2] = ad.mxd
             mu[3 * i : 3 * i + 3, i] = ad.mu
             mud[i] = ad.mud
-        self._maps = (e0, e1, ed, mx0, mxd, mu, mud)
+        self._maps = (e0, e1, ed0, ed1, mx0, mxd, mu, mud)
         self.inv_sx = np.concatenate([1.0 / ad.sx for ad in self.axes])
         self.sx = np.concatenate([ad.sx for ad in self.axes])
 
@@ -892,7 +905,7 @@ class _CondensedAxis:
     ``A_c = A_in Z``, bounds ``l_in - A_in Y e``, ``u_in - A_in Y e``.
 
     The sparse bounds are affine in the sample's parameters ``p = [w (N+1 rows of angle,
-    rate, accel), x0 / s_x, d, u_prev]`` (:meth:`MpcQP.set_bounds` is sums and scalings), so
+    rate, accel), x0 / s_x, d (N+1), u_prev]`` (:meth:`MpcQP.set_bounds` is sums and scalings), so
     the map is read off :meth:`MpcQP.set_bounds` itself, column by column, and composed with
     the condensing: one ``(R, len(p) + 1)`` matrix ``G`` (last column: the constant) gives
     ``[q_c; b; u_ff]`` with ``b`` the finite side of each bound row (the other side is ``b``
@@ -922,10 +935,10 @@ class _CondensedAxis:
         q0 = S.T @ sq.q[:nx] + sq.q[nx:]
         # the sparse bounds as an affine map of p, read off set_bounds
         nw = 3 * (N + 1)
-        self.n_p = np_ = nw + n + 2
+        self.n_p = np_ = nw + n + N + 2
 
         def bounds(p: NDArray) -> NDArray:
-            uff = sq.set_bounds(p[:nw].reshape(N + 1, 3), p[nw : nw + n], p[nw + n : nw + n + 1], p[nw + n + 1 :])
+            uff = sq.set_bounds(p[:nw].reshape(N + 1, 3), p[nw : nw + n], p[nw + n : nw + n + N + 1, None], p[-1:])
             return np.concatenate([sq.l, sq.u, uff[:, 0]])
 
         f0 = bounds(np.zeros(np_))
@@ -1037,9 +1050,7 @@ class CondensedQP:
         self.l = np.zeros(na * nin)
         self.u = np.zeros(na * nin)
         self.set_maps()
-        self.solver = osqp.OSQP()
-        self.solver.setup(self.P, self.q, self.A, self.l - 1.0, self.u + 1.0, **self.settings)
-        self._ext = self.solver._solver
+        self.setup_osqp()
         self._x_ws = np.zeros(na * nv)
         self._y_ws = np.zeros(na * nin)
         # warm start: every variable and row block is N long, k-major: shift by one sample
@@ -1048,6 +1059,14 @@ class CondensedQP:
         k = np.arange(na * nin)
         self._ys = k + (k % N < N - 1)
 
+    def setup_osqp(self) -> None:
+        """A new OSQP solver on the current matrices (placeholder ``q`` and bounds: every
+        sample writes its own)."""
+        m = self.na * self.nin
+        self.solver = osqp.OSQP()
+        self.solver.setup(self.P, np.zeros(self.na * self.nv), self.A, np.full(m, -1.0), np.full(m, 1.0), **self.settings)
+        self._ext = self.solver._solver
+
     def _assemble(self, cs: Sequence[_CondensedAxis]) -> tuple:
         """The per-sample maps of one set of axis models (see :meth:`set_bounds`)."""
         N, na, nt = self.N, self.na, self.nt
@@ -1055,7 +1074,9 @@ class CondensedQP:
         G = np.zeros((na, cs[0].G.shape[0], npm))
         gidx = np.zeros((na, npm), np.int64)
         nw = 3 * (N + 1)
-        pad = 3 * na * (N + 1) + nt + 2 * na  # index of a zero; pad + 1: of the one
+        o_x, o_d = 3 * na * (N + 1), 3 * na * (N + 1) + nt  # where x0s and d start in v
+        o_u = o_d + (N + 1) * na
+        pad = o_u + na  # index of a zero; pad + 1: of the one
         k, j = np.divmod(np.arange(nw), 3)
         for i, c in enumerate(cs):
             n = c.n
@@ -1063,9 +1084,9 @@ class CondensedQP:
             G[i, :, -1] = c.G[:, -1]
             g = np.full(npm, pad)
             g[:nw] = k * 3 * na + 3 * i + j
-            g[nw : nw + n] = 3 * na * (N + 1) + self.off[i] + np.arange(n)
-            g[nw + n] = 3 * na * (N + 1) + nt + i
-            g[nw + n + 1] = 3 * na * (N + 1) + nt + na + i
+            g[nw : nw + n] = o_x + self.off[i] + np.arange(n)
+            g[nw + n : nw + n + N + 1] = o_d + np.arange(N + 1) * na + i
+            g[nw + n + N + 1] = o_u + i
             g[-1] = pad + 1
             gidx[i] = g
         lo = np.concatenate([c.lo_off for c in cs])
@@ -1113,7 +1134,8 @@ class CondensedQP:
         """Write ``q``, ``l``, ``u`` for one sample (arguments as :meth:`MpcQP.set_bounds`);
         returns the feedforward torques ``(N, n_axes)``."""
         up = np.zeros(self.na) if u_prev is None else u_prev
-        v = np.concatenate((w.ravel(), x0s, d, up, self._tail))
+        dk = np.broadcast_to(d, (self.N + 1, self.na))
+        v = np.concatenate((w.ravel(), x0s, dk.ravel(), up, self._tail))
         out = np.matmul(self._G, v[self._gidx][:, :, None])[:, :, 0]
         a, b = self._r
         self.q = out[:, :a].ravel()
@@ -1211,7 +1233,10 @@ class MpcStats:
 
 class Observer:
     """Steady-state Kalman observer of all axes, each augmented with a random-walk input
-    disturbance; state ``[x_0; d_0; x_1; d_1; ...]``, measurement the encoder angles.
+    disturbance; state ``[x_0; x_1; ...; d_0; d_1; ...]``, measurement the encoder angles.
+
+    A *known* disturbance (a modelled torque such as the friction model at the reference
+    rate) can be given as an input: the random-walk state then estimates only the rest.
 
     Parameters
     ----------
@@ -1231,56 +1256,59 @@ class Observer:
         key = tuple(id(ad) for ad in self.axes)
         cache = self.__dict__.setdefault("_cache", {})
         if key in cache:
-            self.aa, self.ba, self.ca, self.lg, self.ix, self.id, self.m = cache[key]
+            self.m, self.nt = cache[key]
             return
         na = len(self.axes)
-        sizes = [ad.n + 1 for ad in self.axes]
-        nz = sum(sizes)
-        self.aa = scipy.linalg.block_diag(*[ad.aa for ad in self.axes])
-        self.ba = np.zeros((nz, na))
-        self.ca = np.zeros((na, nz))
-        self.lg = np.zeros((nz, na))
+        nz = sum(ad.n + 1 for ad in self.axes)
+        aa = scipy.linalg.block_diag(*[ad.aa for ad in self.axes])
+        ba, bk = np.zeros((nz, na)), np.zeros((nz, na))
+        ca, lg = np.zeros((na, nz)), np.zeros((nz, na))
         ix, idd = [], []
         o = 0
         for i, ad in enumerate(self.axes):
-            self.ba[o : o + ad.n + 1, i] = ad.ba
-            self.ca[i, o : o + ad.n + 1] = ad.ca
-            self.lg[o : o + ad.n + 1, i] = ad.lg
+            ba[o : o + ad.n + 1, i] = ad.ba
+            bk[o : o + ad.n, i] = ad.m.Bd
+            ca[i, o : o + ad.n + 1] = ad.ca
+            lg[o : o + ad.n + 1, i] = ad.lg
             ix.extend(range(o, o + ad.n))
             idd.append(o + ad.n)
             o += ad.n + 1
-        self.ix = np.array(ix)
-        self.id = np.array(idd)
-        # predict and correct in one product: z+ = (I - L C)(A z + B u) + L y
-        ilc = np.eye(nz) - self.lg @ self.ca
-        self.m = np.hstack([ilc @ self.aa, ilc @ self.ba, self.lg])
-        cache[key] = (self.aa, self.ba, self.ca, self.lg, self.ix, self.id, self.m)
+        perm = np.array(ix + idd)  # per-axis [x_i; d_i] -> [x_0; x_1; d_0; d_1]
+        aa, ba, bk, ca, lg = aa[perm][:, perm], ba[perm], bk[perm], ca[:, perm], lg[perm]
+        # predict and correct in one product: z+ = (I - L C)(A z + B u + B_d f) + L y
+        ilc = np.eye(nz) - lg @ ca
+        self.m = np.hstack([ilc @ aa, ilc @ ba, ilc @ bk, lg])
+        self.nt = len(ix)
+        cache[key] = (self.m, self.nt)
 
     def reset(self) -> None:
         """Forget the estimate (the next update starts on the reference)."""
         self.z: NDArray | None = None
 
-    def update(self, y: NDArray, u_prev: NDArray, w0: NDArray) -> tuple[NDArray, NDArray]:
-        """One sample: predict with the torques ``u_prev`` applied since the last one (N m),
-        correct with the encoder angles ``y`` (rad). The first call starts on the reference
-        state of ``w0`` (one row of :meth:`Preview.window`) at the measured angles.
+    def update(self, y: NDArray, u_prev: NDArray, w0: NDArray, known: NDArray | None = None) -> tuple[NDArray, NDArray]:
+        """One sample: predict with the torques ``u_prev`` applied since the last one and the
+        known disturbance torques ``known`` over it (N m; ``None``: none), correct with the
+        encoder angles ``y`` (rad). The first call starts on the reference state of ``w0``
+        (one row of :meth:`Preview.window`) at the measured angles.
 
-        Returns the state estimate (axes stacked, SI) and the disturbance estimates (N m).
+        Returns the state estimate (axes stacked, SI) and the estimates of the unknown
+        disturbance torques (N m).
         """
         z = self.z
+        na = len(self.axes)
         if z is None:
-            z = np.zeros(self.aa.shape[0])
+            z = np.zeros(self.nt + na)
             o = 0
             for i, ad in enumerate(self.axes):
                 x = ad.tm[: ad.n, :3] @ w0[3 * i : 3 * i + 3]
                 c = ad.m.c_angle
                 x += c * (y[i] - c @ x) / (c @ c)
                 z[o : o + ad.n] = x
-                o += ad.n + 1
+                o += ad.n
         else:
-            z = self.m @ np.concatenate((z, u_prev, y))
+            z = self.m @ np.concatenate((z, u_prev, np.zeros(na) if known is None else known, y))
         self.z = z
-        return z[self.ix], z[self.id]
+        return z[: self.nt], z[self.nt :]
 
 
 ModelFn = Callable[[int, float], AxisModel]
@@ -1303,6 +1331,8 @@ class _ModelCache:
         hit = self._cache.get(ck)
         if hit is None:
             m = self.model_fn(i, key * self.el_step)
+            if abs(m.dt - self.dt_mpc) > 1e-9 * self.dt_mpc:
+                raise DesignError(f"mpc: the axis-{i} model is discrete at {m.dt:g} s: expected the MPC period {self.dt_mpc:g} s")
             hit = _AxisData(m, self.weights[i], self.sigma_d[i], self.sigma_y[i], self.delay)
             self._cache[ck] = hit
         return hit
@@ -1310,6 +1340,14 @@ class _ModelCache:
     def _fallback_axes(self) -> list[tuple[_AxisData, slice]]:
         """Each axis' model and the slice of its states in the observer's state vector."""
         raise NotImplementedError
+
+    def hold_periods(self) -> int:
+        """Drive periods over which the torque of the last :meth:`step` holds: to the next
+        MPC sample (``decim`` drive periods apart), or 1 while the fallback controller runs
+        (it may change the torque every period). The host counts steps in ``_k``."""
+        if self._in_fallback and self.fallback is not None:
+            return 1
+        return self.decim - (self._k - 1) % self.decim
 
     def _next_move(self, ok: bool, status: str, plan: NDArray, m: Measurement, xs: NDArray, ds: NDArray) -> NDArray:
         """The move to apply after a solve: the new plan's first move; after a failed solve
@@ -1385,6 +1423,11 @@ class LinearMPC(_ModelCache, Controller):
     form
         ``"condensed"`` (:class:`CondensedQP`, the moves only) or ``"sparse"``
         (:class:`MpcQP`, states and moves): the same QP, solved in either form.
+    disturbance_model
+        ``f(angles, rates) -> torques``, each ``(N+1, n_axes)``: a modelled disturbance
+        torque (N m) along the reference over the horizon (e.g. minus the friction model, so
+        that a velocity reversal ahead is planned for). It is a known input of the observer,
+        whose random walk then estimates only the rest. ``None``: none.
     """
 
     name = "mpc"
@@ -1409,10 +1452,12 @@ class LinearMPC(_ModelCache, Controller):
         timing: bool = True,
         delay: float = 0.0,
         form: str = "condensed",
+        disturbance_model: Callable[[NDArray, NDArray], NDArray] | None = None,
     ) -> None:
         if form not in ("condensed", "sparse"):
             raise DesignError(f"mpc: qp_form = {form!r}: expected 'condensed' or 'sparse'")
         self.form = form
+        self.disturbance_model = disturbance_model
         self.delay = delay
         ratio = dt_mpc / dt
         self.decim = int(round(ratio))
@@ -1481,18 +1526,23 @@ class LinearMPC(_ModelCache, Controller):
         self._observer_matrices()
         self.observer.reset()
         self._u = np.zeros(2)  # torque applied over the current MPC sample
+        self._dk0: NDArray | None = None  # modelled disturbance over the current MPC sample
         self._plan: NDArray | None = None  # (N, 2) absolute torques of the last good plan
         self._plan_age = 0
         self._in_fallback = False
         self.last: Plan | None = None
         self.qp._x_ws[:] = 0.0
         self.qp._y_ws[:] = 0.0
+        # OSQP adapts rho (and refactors) during a run: a new solver for every run, so that a
+        # run after reset() is bit for bit the run of a new controller
+        self.qp.setup_osqp()
 
     # ------------------------------------------------------------ one solve
     def plan(self, w: NDArray, xhat: NDArray, dhat: NDArray, u_prev: NDArray | None = None) -> Plan:
         """Solve for the state estimate ``xhat`` (``(n_total,)``, SI, absolute, axes
-        stacked) and disturbance estimates ``dhat`` (N m) with the reference window ``w``
-        (layout of :meth:`Preview.window`, ``N+1`` rows). Returns the :class:`Plan`."""
+        stacked) and disturbance torques ``dhat`` (N m; ``(n_axes,)`` held over the horizon
+        or ``(N+1, n_axes)``) with the reference window ``w`` (layout of
+        :meth:`Preview.window`, ``N+1`` rows). Returns the :class:`Plan`."""
         qp = self.qp
         uff = qp.set_bounds(w, xhat * qp.inv_sx, dhat, u_prev)
         z, status, iters = qp.solve()
@@ -1530,13 +1580,17 @@ class LinearMPC(_ModelCache, Controller):
         if key != self._el_key:
             self._set_axis0(key)
         w = self.window(m)
-        xs, ds = self.observer.update(m.angle, self._u, w[0])
+        xs, ds = self.observer.update(m.angle, self._u, w[0], self._dk0)
+        if self.disturbance_model is not None:
+            dk = self.disturbance_model(w[:, 0::3], w[:, 1::3])
+            self._dk0 = dk[0]
+            ds = ds + dk  # (N+1, n_axes): the estimate plus the model along the horizon
         p = self.plan(w, xs, ds, self._u)
         self.last = p
         st = self.stats
         st.solves += 1
         st.iters.append(p.iters)
-        u = self._next_move(p.ok, p.status, p.u, m, xs, ds)
+        u = self._next_move(p.ok, p.status, p.u, m, xs, ds if ds.ndim == 1 else ds[0])
         if self._dlim is not None:  # the hardware limits hold on every path (shifted, fallback)
             u = np.clip(u, self._u - self._dlim, self._u + self._dlim)
         np.clip(u, -self._tlim, self._tlim, out=self._u)
@@ -1698,7 +1752,26 @@ def make_mpc(
         timing=timing,
         delay=delay,
         form=s.qp_form if form is None else form,
+        disturbance_model=friction_model(design, s) if s.friction_feedforward else None,
     )
+
+
+def friction_model(design: Design, s: MpcSection) -> Callable[[NDArray, NDArray], NDArray]:
+    """Minus the friction feed-forward of ``[loads]`` (:func:`seadrive.controllers.friction_feedforward`,
+    Stribeck + viscous with the angle table, smooth sign over ``friction_ff_band_deg_s``):
+    the friction torque on each axis at the given angles and rates, ``(N+1, 2)`` in and out."""
+    from .controllers import friction_feedforward
+
+    loads = (design.loads.azimuth, design.loads.elevation)
+    band = math.radians(s.friction_ff_band_deg_s)
+
+    def fn(angle: NDArray, rate: NDArray) -> NDArray:
+        out = np.empty(angle.shape)
+        for i, ld in enumerate(loads):
+            out[:, i] = -friction_feedforward(ld, angle[:, i], rate[:, i], band)
+        return out
+
+    return fn
 
 
 @register("mpc")
