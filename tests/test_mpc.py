@@ -338,3 +338,59 @@ def test_a_run_after_reset_repeats_the_first(form):
         ctl.reset()
         runs.append(closed_loop(ctl, pv, 300, x0, dist=lambda x: np.array([30.0, -20.0]))[0])
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_friction_model_is_the_cascades_feedforward(tushev):
+    """The MPC's friction model is minus the cascade's friction feed-forward (the CasADi
+    expression, an independent evaluation) at any angle and rate: the angle table read to
+    0.01 deg (its slopes, <= 0.01 per deg here, bound the error by 1e-4 relative)."""
+    import casadi as ca
+
+    from seadrive.controllers import friction_feedforward_sx
+    from seadrive.mpc import friction_model, mpc_settings
+
+    s = mpc_settings(tushev)
+    fn = friction_model(tushev, s)
+    rng = np.random.default_rng(7)
+    band = math.radians(s.friction_ff_band_deg_s)
+    for _ in range(20):
+        ang = np.repeat(rng.uniform(-7.0, 7.0, (1, 2)), 21, axis=0)
+        rate = rng.normal(0.0, 5 * band, (21, 2))
+        got = fn(ang, rate)
+        for i, ld in enumerate((tushev.loads.azimuth, tushev.loads.elevation)):
+            a, r = ca.SX.sym("a"), ca.SX.sym("r")
+            f = ca.Function("f", [a, r], [friction_feedforward_sx(ld, a, r, band)])
+            want = -np.array([float(f(ang[k, i], rate[k, i])) for k in range(21)])
+            assert np.allclose(got[:, i], want, rtol=1e-4, atol=1e-9)
+    assert np.abs(got).max() > 10.0  # dry friction, not just viscous
+
+
+def test_the_plan_carries_a_friction_reversal_ahead():
+    """With a disturbance model, a velocity reversal inside the horizon is in the plan: the
+    planned torque steps by the modelled friction change (2 x 50 N m, spread over the
+    samples where tanh(rate/band) turns) at the reversal, before it happens; without the
+    model the plan has no step."""
+    lim = AxisLimits(torque=2000.0, speed=0.5)
+    N = 20
+    fc, band = 50.0, 1e-4
+
+    def coulomb(angle, rate):
+        return -fc * np.tanh(rate / band)
+
+    tau = DT * np.arange(N + 1)
+    w = np.zeros((N + 1, 6))
+    w[:, 1] = 2e-3 - 0.1 * tau  # the azimuth rate crosses zero at 20 ms (k = 10)
+    w[:, 0] = 0.3 + 2e-3 * tau - 0.05 * tau**2
+    w[:, 2] = -0.1
+    w[:, 3] = 0.5
+    xh = np.array([w[0, 0], w[0, 1], 0.5, 0.0])
+    steps = []
+    for model in (coulomb, None):
+        ctl = LinearMPC(model_fn, [W, W], [lim, lim], N, DT, DT, el0=0.5, eps=1e-8, max_iter=50000, disturbance_model=model)
+        d = np.zeros(2) if model is None else model(w[:, 0::3], w[:, 1::3])
+        p = ctl.plan(w, xh, d)
+        assert p.ok
+        steps.append(p.u[0, 14] - p.u[0, 6])  # after minus before the reversal
+    # moving forward the motor pushes against +fc of friction, after the reversal against -fc
+    assert steps[0] == pytest.approx(-2 * fc, rel=0.05)
+    assert abs(steps[1]) < 0.05 * 2 * fc  # J a is constant: no step without the model

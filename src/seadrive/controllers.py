@@ -294,7 +294,7 @@ def friction_feedforward(loads, angle: ArrayLike, rate: ArrayLike, band: float, 
 def _friction_ff(loads, fac, rate, band: float, scale: float, exp, tanh):
     fc = loads.dry_friction_nm * fac
     fs = loads.static_nm * fac
-    vs = math.radians(loads.stribeck_speed_deg_s)
+    vs = loads.stribeck_speed_deg_s * (math.pi / 180.0)  # float or array
     level = fc + (fs - fc) * exp(-((rate / vs) ** 2))
     return scale * (level * tanh(rate / band) + loads.viscous_nm_s_rad * rate)
 

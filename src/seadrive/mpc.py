@@ -40,6 +40,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import osqp
@@ -422,12 +423,21 @@ class Preview:
 def extrapolate(angle: ArrayLike, rate: ArrayLike, accel: ArrayLike, tau: NDArray[np.float64]) -> NDArray[np.float64]:
     """Constant-acceleration extrapolation of the current reference over ``tau`` (s), in the
     layout of :meth:`Preview.window` (used when a controller has no preview)."""
-    a0, r0, c0 = (np.asarray(v, float) for v in (angle, rate, accel))
-    w = np.empty((len(tau), 3 * len(a0)))
-    w[:, 0::3] = a0 + np.outer(tau, r0) + 0.5 * np.outer(tau**2, c0)
-    w[:, 1::3] = r0 + np.outer(tau, c0)
-    w[:, 2::3] = c0
-    return w
+    now = np.array((angle, rate, accel), float)  # (3, n_axes)
+    n = len(tau)
+    key = (n, float(tau[-1]))
+    m = _EXTRAPOLATION.get(key)
+    if m is None:
+        t = np.asarray(tau, float)
+        m = np.zeros((n, 3, 3))
+        m[:, 0, 0] = m[:, 1, 1] = m[:, 2, 2] = 1.0
+        m[:, 0, 1] = m[:, 1, 2] = t
+        m[:, 0, 2] = 0.5 * t**2
+        m = _EXTRAPOLATION[key] = m.reshape(3 * n, 3)
+    return (m @ now).reshape(n, 3, -1).transpose(0, 2, 1).reshape(n, -1)
+
+
+_EXTRAPOLATION: dict[tuple[int, float], NDArray[np.float64]] = {}
 
 
 # --------------------------------------------------------------------------------------
@@ -1759,17 +1769,32 @@ def make_mpc(
 def friction_model(design: Design, s: MpcSection) -> Callable[[NDArray, NDArray], NDArray]:
     """Minus the friction feed-forward of ``[loads]`` (:func:`seadrive.controllers.friction_feedforward`,
     Stribeck + viscous with the angle table, smooth sign over ``friction_ff_band_deg_s``):
-    the friction torque on each axis at the given angles and rates, ``(N+1, 2)`` in and out."""
-    from .controllers import friction_feedforward
+    the friction torque on each axis at the given angles and rates, ``(N+1, 2)`` in and out.
+    The angle table is read at the first angle of the window, to the nearest 0.01 deg, and
+    held over it (over a 40 ms horizon the axes move by well under the table's 20 deg
+    spacing)."""
+    from .controllers import _friction_ff
+    from .disturbances import friction_factor
 
     loads = (design.loads.azimuth, design.loads.elevation)
     band = math.radians(s.friction_ff_band_deg_s)
+    lv = SimpleNamespace(
+        dry_friction_nm=np.array([ld.dry_friction_nm for ld in loads]),
+        static_nm=np.array([ld.static_nm for ld in loads]),
+        stribeck_speed_deg_s=np.array([ld.stribeck_speed_deg_s for ld in loads]),
+        viscous_nm_s_rad=np.array([ld.viscous_nm_s_rad for ld in loads]),
+    )
+    # the angle tables on a fine periodic grid (0.01 deg, the table's own linear interpolation):
+    # a look-up by index per sample instead of a periodic numpy.interp
+    grid = np.arange(36000) * 0.01
+    facs = np.stack([friction_factor(np.radians(grid), ld.nonuniformity_deg, ld.nonuniformity_factor) for ld in loads])
+    per_rad = 18000.0 / math.pi  # grid points per rad
+    fac = np.empty(2)
 
     def fn(angle: NDArray, rate: NDArray) -> NDArray:
-        out = np.empty(angle.shape)
-        for i, ld in enumerate(loads):
-            out[:, i] = -friction_feedforward(ld, angle[:, i], rate[:, i], band)
-        return out
+        for i in range(2):
+            fac[i] = facs[i, int(round(angle[0, i] * per_rad)) % 36000]
+        return -_friction_ff(lv, fac, rate, band, 1.0, np.exp, np.tanh)
 
     return fn
 
