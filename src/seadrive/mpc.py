@@ -186,6 +186,15 @@ class AxisLimits:
     error_soft: float | None = None
 
 
+def one_blas_thread():
+    """Context: BLAS on one thread. The MPC's matrices are small (tens to hundreds of rows);
+    OpenBLAS's threads only contend on a shared machine (measured: a 50 x 255 by 255 x 255
+    product 35 ms on 2 threads under load, 0.23 ms on one; the N = 50 build 6.8 -> 0.56 s)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def dare(
     a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64], r: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -1027,7 +1036,8 @@ class CondensedQP:
         """The condensed data of axis ``i`` with model ``ad`` (cached)."""
         c = self._cond.get(ad)
         if c is None:
-            c = self._cond[ad] = _CondensedAxis(ad, self.weights[i], self.limits[i], self.N)
+            with one_blas_thread():
+                c = self._cond[ad] = _CondensedAxis(ad, self.weights[i], self.limits[i], self.N)
         return c
 
     def _build(self) -> None:
@@ -1340,10 +1350,11 @@ class _ModelCache:
         ck = (i, key if i == 0 else 0)
         hit = self._cache.get(ck)
         if hit is None:
-            m = self.model_fn(i, key * self.el_step)
-            if abs(m.dt - self.dt_mpc) > 1e-9 * self.dt_mpc:
-                raise DesignError(f"mpc: the axis-{i} model is discrete at {m.dt:g} s: expected the MPC period {self.dt_mpc:g} s")
-            hit = _AxisData(m, self.weights[i], self.sigma_d[i], self.sigma_y[i], self.delay)
+            with one_blas_thread():
+                m = self.model_fn(i, key * self.el_step)
+                if abs(m.dt - self.dt_mpc) > 1e-9 * self.dt_mpc:
+                    raise DesignError(f"mpc: the axis-{i} model is discrete at {m.dt:g} s: expected the MPC period {self.dt_mpc:g} s")
+                hit = _AxisData(m, self.weights[i], self.sigma_d[i], self.sigma_y[i], self.delay)
             self._cache[ck] = hit
         return hit
 
