@@ -4,6 +4,10 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 DESIGN ?= designs/tushev2015.toml
+# one BLAS thread per process: seadrive's matrices are small, and OpenBLAS's threads only
+# contend with pytest's two workers on two cores (measured: tests/test_controllers.py 30 -> 18 s)
+export OPENBLAS_NUM_THREADS ?= 1
+export OMP_NUM_THREADS ?= 1
 
 .PHONY: report test lint bench clean
 

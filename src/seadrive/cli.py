@@ -737,7 +737,12 @@ def main(argv: list[str] | None = None) -> int:
     args = _PARSER[0].parse_args(argv)
     token = _DRY_RUN.set(bool(getattr(args, "dry_run", False)))
     try:
-        return int(args.func(args) or 0)
+        from threadpoolctl import threadpool_limits
+
+        # one BLAS thread: the matrices here are small and OpenBLAS's threads contend with
+        # the grid's worker processes and anything else on the machine
+        with threadpool_limits(limits=1, user_api="blas"):
+            return int(args.func(args) or 0)
     except DryRunDone as done:
         _say(args.quiet, f"{_designs_text(args)}: valid; output folder {done} is free (dry run, nothing computed)")
         return 0
