@@ -64,8 +64,12 @@ def unit_vector(az: ArrayLike, el: ArrayLike) -> NDArray[np.float64]:
         Azimuth (clockwise from x seen from above) and elevation (above the x-y plane), rad.
     """
     az, el = np.broadcast_arrays(np.asarray(az, float), np.asarray(el, float))
+    out = np.empty((3,) + az.shape)
     ce = np.cos(el)
-    return np.stack([ce * np.cos(az), ce * np.sin(az), -np.sin(el)])
+    np.multiply(ce, np.cos(az), out=out[0, ...])
+    np.multiply(ce, np.sin(az), out=out[1, ...])
+    np.negative(np.sin(el), out=out[2, ...])
+    return out
 
 
 def angle_between(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
@@ -81,8 +85,16 @@ def angle_between(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
     while v.ndim < u.ndim:
         v = v[..., None]
     u, v = np.broadcast_arrays(u, v)
-    c = np.cross(u, v, axis=0)
-    return np.arctan2(np.sqrt(np.sum(c * c, axis=0)), np.sum(u * v, axis=0))
+    u0, u1, u2 = u
+    v0, v1, v2 = v
+    # |u x v|^2 and u . v summed in the order np.cross / np.sum(axis=0) use (same bits)
+    c = u1 * v2 - u2 * v1
+    s = c * c
+    c = u2 * v0 - u0 * v2
+    s = s + c * c
+    c = u0 * v1 - u1 * v0
+    s = s + c * c
+    return np.arctan2(np.sqrt(s), u0 * v0 + u1 * v1 + u2 * v2)
 
 
 def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:

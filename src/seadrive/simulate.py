@@ -251,19 +251,24 @@ def cache_dir() -> Path:
 
 
 _DRIVER = r"""
-/* seadrive driver: roll the closed-loop period function over n samples. */
+/* seadrive driver: roll the closed-loop period function over n samples; e_k = [w_k; w_k+1; y_k]
+   is gathered from the rows of W (n+1 rows of n_w) and Y (n rows of n_e - 2 n_w). */
 #include <string.h>
-CASADI_SYMBOL_EXPORT int seadrive_rollout(const double* z0, const double* E, long long n,
+CASADI_SYMBOL_EXPORT int seadrive_rollout(const double* z0, const double* W, const double* Y, long long n,
                                           double* Z, double* OUT) {
   const casadi_real* arg[%(sz_arg)d + 1];
   casadi_real* res[%(sz_res)d + 1];
   casadi_int iw[%(sz_iw)d + 1];
   casadi_real w[%(sz_w)d + 1];
+  casadi_real e[%(n_e)d + 1];
+  const int nw = (%(n_e)d - %(n_y)d) / 2;
   const double* zk = z0;
   long long k;
   for (k = 0; k < n; ++k) {
+    memcpy(e, W + k * nw, 2 * nw * sizeof(double));  /* w_k and w_k+1: consecutive rows */
+    memcpy(e + 2 * nw, Y + k * %(n_y)d, %(n_y)d * sizeof(double));
     arg[0] = zk;
-    arg[1] = E + k * %(n_e)d;
+    arg[1] = e;
     res[0] = Z + k * %(n_z)d;
     res[1] = OUT + k * %(n_out)d;
     if (seadrive_period(arg, res, iw, w, 0)) return (int)(k + 1);
@@ -300,7 +305,8 @@ CASADI_SYMBOL_EXPORT int seadrive_hold(const double* x0, const double* W, const 
 _LIBS: dict[str, ctypes.CDLL] = {}
 
 
-def _compile_c(fn: ca.Function, driver: str, symbol: str, argtypes: list, cflags: tuple[str, ...]) -> ctypes.CDLL:
+def _compile_c(fn: ca.Function, driver: str, symbol: str, argtypes: list, cflags: tuple[str, ...],
+               n_y: int = 0) -> ctypes.CDLL:
     """C of ``fn`` plus a driver (``driver % sizes``), compiled once (cached by the SHA-256 of
     the source under :func:`cache_dir`), loaded; ``symbol`` gets ``argtypes`` and an ``int``
     result."""
@@ -316,6 +322,7 @@ def _compile_c(fn: ca.Function, driver: str, symbol: str, argtypes: list, cflags
         "n_x": fn.size1_in(0),
         "n_w": fn.size1_in(fn.n_in() - 1),
         "n_out": fn.size1_out(fn.n_out() - 1),
+        "n_y": n_y,
     }
     cc = os.environ.get("CC", "gcc")
     key = hashlib.sha256((src + cc + " ".join(cflags)).encode()).hexdigest()[:24]
@@ -343,20 +350,24 @@ def _compile_c(fn: ca.Function, driver: str, symbol: str, argtypes: list, cflags
     return lib
 
 
-def compile_rollout(fn: ca.Function, *, cflags: tuple[str, ...] = ("-O2",)) -> ctypes.CDLL:
+def compile_rollout(fn: ca.Function, *, n_ext: int, cflags: tuple[str, ...] = ("-O2",)) -> ctypes.CDLL:
     """Generate C for the period function plus the driver, compile (cached by hash), load.
 
     Parameters
     ----------
     fn
         The period function of :func:`period_function`.
+    n_ext
+        Size of the exogenous measurement part (``LoopSpec.n_ext``).
     cflags
         Extra compiler flags.
 
     Returns
     -------
     ctypes.CDLL
-        A library exporting ``seadrive_rollout(z0, E, n, Z, OUT)``.
+        A library exporting ``seadrive_rollout(z0, W, Y, n, Z, OUT)``: ``W`` the ``n + 1``
+        rows of ``w``, ``Y`` the ``n`` rows of ``y_ext`` (C order), the period's
+        ``e_k = [w_k; w_k+1; y_k]`` gathered from them.
 
     Raises
     ------
@@ -364,7 +375,7 @@ def compile_rollout(fn: ca.Function, *, cflags: tuple[str, ...] = ("-O2",)) -> c
         When no C compiler is found or compilation fails.
     """
     dp = ctypes.POINTER(ctypes.c_double)
-    return _compile_c(fn, _DRIVER, "seadrive_rollout", [dp, dp, ctypes.c_longlong, dp, dp], cflags)
+    return _compile_c(fn, _DRIVER, "seadrive_rollout", [dp, dp, dp, ctypes.c_longlong, dp, dp], cflags, n_y=n_ext)
 
 
 def plant_hold_function(spec: LoopSpec) -> ca.Function:
@@ -424,12 +435,16 @@ class Rollout:
     info: dict = field(default_factory=dict)
 
 
-def _exo_matrix(spec: LoopSpec, w: NDArray[np.float64], y_ext: NDArray[np.float64]) -> NDArray[np.float64]:
+def _check_exo(spec: LoopSpec, w: NDArray[np.float64], y_ext: NDArray[np.float64]) -> None:
     n = y_ext.shape[0]
     if w.shape != (n + 1, spec.n_w):
         raise DesignError(f"exogenous w: expected shape {(n + 1, spec.n_w)}, got {w.shape}")
-    if y_ext.shape[1] != spec.n_ext:
-        raise DesignError(f"measurement y_ext: expected {spec.n_ext} columns, got {y_ext.shape[1]}")
+    if y_ext.ndim != 2 or y_ext.shape[1] != spec.n_ext:
+        raise DesignError(f"measurement y_ext: expected {spec.n_ext} columns, got shape {y_ext.shape}")
+
+
+def _exo_matrix(spec: LoopSpec, w: NDArray[np.float64], y_ext: NDArray[np.float64]) -> NDArray[np.float64]:
+    _check_exo(spec, w, y_ext)
     return np.ascontiguousarray(np.hstack([w[:-1], w[1:], y_ext]), dtype=float)
 
 
@@ -476,16 +491,18 @@ def rollout(
     enc0 = np.asarray(spec.encoder(x0), float).reshape(-1)
     q = spec.encoder_step
     enc0 = np.array([qi * np.floor(a / qi + 0.5) if qi > 0 else a for a, qi in zip(enc0, q, strict=True)])
-    E = _exo_matrix(spec, np.asarray(w, float), np.asarray(y_ext, float))
-    n = E.shape[0]
+    w = np.ascontiguousarray(w, dtype=float)
+    y_ext = np.ascontiguousarray(y_ext, dtype=float)
+    _check_exo(spec, w, y_ext)
+    n = y_ext.shape[0]
     Z = np.empty((n + 1, spec.n_z))  # row 0: the initial loop state; row k+1: after period k
     Z[0] = np.concatenate([x0, c0, np.tile(enc0, spec.delay_samples)])
     OUT = np.empty((n, spec.N_OUT))
     used = None
     if backend in ("auto", "c"):
         try:
-            lib = compile_rollout(fn) if lib is None else lib
-            rc = lib.seadrive_rollout(_ptr(Z), _ptr(E), n, _ptr(Z[1:]), _ptr(OUT))
+            lib = compile_rollout(fn, n_ext=spec.n_ext) if lib is None else lib
+            rc = lib.seadrive_rollout(_ptr(Z), _ptr(w), _ptr(y_ext), n, _ptr(Z[1:]), _ptr(OUT))
             if rc != 0:
                 raise RuntimeError(f"period function failed at sample {rc - 1}")
             used = "c"
@@ -495,6 +512,7 @@ def rollout(
             warnings.warn(f"{exc}; falling back to the CasADi VM", RuntimeWarning, stacklevel=2)
     if used is None:
         used = "vm"
+        E = _exo_matrix(spec, w, y_ext)
         maps: dict[int, ca.Function] = {}
         for i0 in range(0, n, chunk):
             m = min(chunk, n - i0)
@@ -1219,7 +1237,7 @@ class Simulator:
         self._lib = None
         if self.backend in ("auto", "c"):
             try:  # the whole loop, or for a Python-stepped controller the plant's hold driver
-                self._lib = compile_rollout(self._fn) if self.symbolic else compile_hold(self.spec)
+                self._lib = compile_rollout(self._fn, n_ext=self.spec.n_ext) if self.symbolic else compile_hold(self.spec)
             except RuntimeError as exc:
                 if self.backend == "c":
                     raise
@@ -1451,40 +1469,61 @@ def job_single(design: Design, folder: Path, *, controller=None, quiet: bool = F
     return out
 
 
+def _limit_row(design: Design, controller, term: str, point: tuple[float, float] | None) -> dict:
+    """The run of the limiting-term study with ``term`` off: ``los`` RMS and max (arcsec) and the
+    saturated fractions, or ``{"error": ...}`` when the variant is bad input."""
+    try:
+        d2 = without(design, term)
+        tg, lab = (None, "") if point is None else grid_point_target(d2, *point)
+        r = Simulator(d2, controller).run(tg, label=lab)
+    except DesignError as exc:
+        return {"error": str(exc)}
+    s = r.errors.stats["los"]
+    return {"los_rms_arcsec": s.rms, "los_max_arcsec": s.max, "saturated_fraction": r.saturated_fraction()}
+
+
 def job_limits(design: Design, folder: Path, *, controller=None, quiet: bool = False, baseline: SimResult | None = None,
                terms: tuple[str, ...] = TERMS, point: tuple[float, float] | None = None,
-               filename: str = "simulate_limits.json") -> dict:
+               filename: str = "simulate_limits.json", workers: int | None = None) -> dict:
     """What limits the error, measured: the single run repeated with each term switched off.
 
     Writes ``filename`` (``simulate_limits.json``; the grid's: ``simulate_grid_limits.json``): per term the ``los`` RMS and max (arcsec) without it and
     the factor by which removing it reduces the RMS; the term with the largest factor is the
-    limit.
+    limit. The terms run in parallel processes (``workers``, default ``[simulation]
+    workers``, else one per core) when the controller is given by name.
     """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
     from .outputs import write_json
 
-    def target(d):
-        return (None, "") if point is None else grid_point_target(d, *point)
-
-    if baseline is None:
-        tg, lab = target(design)
-        baseline = Simulator(design, controller).run(tg, label=lab)
+    workers = workers or design.simulation.workers or os.cpu_count() or 1
+    parallel = workers > 1 and len(terms) > 1 and (controller is None or isinstance(controller, str)) \
+        and "fork" in mp.get_all_start_methods()
+    ex = ProcessPoolExecutor(max_workers=min(workers, len(terms)), mp_context=mp.get_context("fork")) \
+        if parallel else None
+    try:
+        futs = {t: ex.submit(_limit_row, design, controller, t, point) for t in terms} if ex is not None else {}
+        if baseline is None:  # meanwhile, in this process
+            tg, lab = (None, "") if point is None else grid_point_target(design, *point)
+            baseline = Simulator(design, controller).run(tg, label=lab)
+        found = {t: (futs[t].result() if ex is not None else _limit_row(design, controller, t, point)) for t in terms}
+    finally:
+        if ex is not None:
+            ex.shutdown(cancel_futures=True)
     base = baseline.errors.stats["los"]
     rows = {}
-    for term in terms:
-        try:
-            d2 = without(design, term)
-            tg, lab = target(d2)
-            r = Simulator(d2, controller).run(tg, label=lab)
-        except DesignError as exc:
-            rows[term] = {"error": str(exc)}
+    for term, row in found.items():
+        if "error" in row:
+            rows[term] = row
             continue
-        s = r.errors.stats["los"]
+        rms, mx = row["los_rms_arcsec"], row["los_max_arcsec"]
         rows[term] = {
-            "los_rms_arcsec": s.rms,
-            "los_max_arcsec": s.max,
-            "rms_reduction_factor": base.rms / s.rms if s.rms > 0 else float("inf"),
-            "max_reduction_factor": base.max / s.max if s.max > 0 else float("inf"),
-            "saturated_fraction": r.saturated_fraction(),
+            "los_rms_arcsec": rms,
+            "los_max_arcsec": mx,
+            "rms_reduction_factor": base.rms / rms if rms > 0 else float("inf"),
+            "max_reduction_factor": base.max / mx if mx > 0 else float("inf"),
+            "saturated_fraction": row["saturated_fraction"],
         }
     ok = {k: v for k, v in rows.items() if "error" not in v and k not in ("loads", "everything")}
     limit = max(ok, key=lambda k: ok[k]["rms_reduction_factor"]) if ok else None
@@ -1532,8 +1571,8 @@ def _point_doc(sim: Simulator, az_deg: float, el_deg: float) -> dict:
     return doc
 
 
-def _in_fork(fn, *args):
-    """``fn(*args)`` in a forked child of this process; its result (or exception) comes back
+def _in_fork(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a forked child of this process; its result (or exception) comes back
     pickled through a pipe. The child starts from this process' objects as they are now and
     whatever it changes dies with it."""
     import pickle
@@ -1545,7 +1584,7 @@ def _in_fork(fn, *args):
         try:
             os.close(r)
             try:
-                data = pickle.dumps((True, fn(*args)))
+                data = pickle.dumps((True, fn(*args, **kwargs)))
             except BaseException as exc:  # noqa: BLE001 (handed to the parent)
                 try:
                     data = pickle.dumps((False, exc))
@@ -1596,11 +1635,12 @@ def _design_key(design: Design, controller, variable_inertia) -> str:
 
 
 def run_grid(design: Design, folder: Path, *, controller=None, variable_inertia: bool | None = None,
-             workers: int | None = None, quiet: bool = False) -> dict:
+             workers: int | None = None, quiet: bool = False, keep: dict | None = None) -> dict:
     """Every point of the ``[study]`` grid, in parallel processes, resumable.
 
     Each finished point is stored at once in ``simulate_grid_points/<controller>/`` (with a
-    key of the design and settings); a re-run skips the points already there.
+    key of the design and settings); a re-run skips the points already there. ``keep``: a
+    dict that receives the (never-run) :class:`Simulator` under ``"sim"``.
 
     Returns
     -------
@@ -1703,6 +1743,8 @@ def run_grid(design: Design, folder: Path, *, controller=None, variable_inertia:
         "wall_s": wall,
         "workers": workers,
     }
+    if keep is not None:
+        keep["sim"] = sim0
     return doc
 
 
@@ -1714,7 +1756,8 @@ def job_grid(design: Design, folder: Path, *, controller=None, workers: int | No
     from . import plots
     from .outputs import save_figure, write_json
 
-    doc = run_grid(design, folder, controller=controller, workers=workers, quiet=quiet)
+    keep: dict = {}
+    doc = run_grid(design, folder, controller=controller, workers=workers, quiet=quiet, keep=keep)
     st = design.require("study")
     az_label = "EL-axis azimuth from bow (deg)" if st.azimuth_of == "elevation_axis" else "LOS azimuth from bow (deg)"
     files = [write_json(folder / "simulate_grid.json", doc)]
@@ -1747,8 +1790,11 @@ def job_grid(design: Design, folder: Path, *, controller=None, workers: int | No
         pt = (float(doc["grid"]["az_deg"][j]), float(doc["grid"]["el_deg"][i]))
         if not quiet:
             print(f"  limiting-term study at the worst point az {pt[0]:g}, el {pt[1]:g} deg:")
-        lim = job_limits(design, folder, controller=controller, quiet=quiet, point=pt,
-                         filename="simulate_grid_limits.json")
+        sim0 = keep["sim"]  # the grid's simulator: no second synthesis for the baseline
+        tg, lab = grid_point_target(design, *pt)
+        base = sim0.run(tg, label=lab) if sim0.symbolic else _in_fork(sim0.run, tg, label=lab)
+        lim = job_limits(design, folder, controller=controller, quiet=quiet, point=pt, baseline=base,
+                         filename="simulate_grid_limits.json", workers=workers)
         out["limits"] = lim
         files += lim["files"]
     return out
