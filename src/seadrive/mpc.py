@@ -513,7 +513,32 @@ class _AxisData:
         self.ca = np.append(m.c_angle - delay * m.c_speed, 0.0)  # what the (delayed) encoder reads
 
 
-class MpcQP:
+class _WarmSolve:
+    """The re-solve both QP forms share: write the sample's vectors, warm-start from the last
+    good solution shifted by one sample (index arrays ``_shift``), solve. The host sets
+    ``_ext`` (OSQP's compiled solver), ``q``, ``l``, ``u``, ``_q_varies``, ``_shift``,
+    ``_x_ws``, ``_y_ws``."""
+
+    def solve(self, shift: bool = True) -> tuple[NDArray, str, int]:
+        """Solve with the current vectors. Returns the scaled primal solution, the status and
+        the iterations."""
+        ext = self._ext
+        ext.update_data_vec(q=self.q if self._q_varies else None, l=self.l, u=self.u)
+        if shift:
+            xs, ys = self._shift
+            ext.warm_start(self._x_ws[xs], self._y_ws[ys])
+        ext.solve()
+        info = ext.info
+        st = info.status
+        sol = ext.solution
+        x = sol.x  # a copy of the solver's vector
+        if st in _SOLVED:
+            self._x_ws = x
+            self._y_ws = sol.y
+        return x, st, int(info.iter)
+
+
+class MpcQP(_WarmSolve):
     """The sparse OSQP problem of all axes, built once; re-solved with new bounds.
 
     Layout: variables ``[xi_0..xi_N (k-major, all axes), mu_0..mu_{N-1} (all axes),
@@ -717,6 +742,7 @@ class MpcQP:
         self._x_ws = np.zeros(self.nv)
         self._y_ws = np.zeros(self.nr)
         self._shift = self._shift_index()
+        self._q_varies = False  # the cost is fixed in deviation form
         # views of the bound vectors, by kind
         self.l_x0 = self.l[:nt]
         self.l_dyn = self.l[nt : self.R_u].reshape(N, nt)
@@ -864,23 +890,6 @@ class MpcQP:
         self.inv_sx = np.concatenate([1.0 / ad.sx for ad in self.axes])
         self.sx = np.concatenate([ad.sx for ad in self.axes])
 
-    def solve(self, shift: bool = True) -> tuple[NDArray, str, int]:
-        """Solve with the current bounds, warm-started from the previous solution shifted
-        by one sample. Returns the scaled primal solution, the status and the iterations."""
-        ext = self._ext
-        ext.update_data_vec(q=None, l=self.l, u=self.u)
-        if shift:
-            xs, ys = self._shift
-            ext.warm_start(self._x_ws[xs], self._y_ws[ys])
-        ext.solve()
-        info = ext.info
-        st = info.status
-        x = ext.solution.x
-        if st in _SOLVED:
-            self._x_ws = x.copy()
-            self._y_ws = ext.solution.y.copy()
-        return x, st, int(info.iter)
-
     def torques(self, z: NDArray) -> NDArray:
         """Planned torque deviations ``u~`` ``(N, n_axes)`` (N m) of a solution ``z``."""
         return z[self.V_u : self.V_s].reshape(self.N, self.na) * self.su
@@ -995,7 +1004,7 @@ class _CondensedAxis:
         self.rate_row = 2 * N if sq.rate else None  # the first torque-rate row (needs u_prev)
 
 
-class CondensedQP:
+class CondensedQP(_WarmSolve):
     """The MPC's QP of all axes in condensed form: the moves (and slacks) are the only
     variables, the states eliminated per axis (:class:`_CondensedAxis`). The same problem as
     :class:`MpcQP` (a test compares the solutions), smaller (``N`` instead of ``(n+1) N + n``
@@ -1029,7 +1038,6 @@ class CondensedQP:
         self._cond: dict[_AxisData, _CondensedAxis] = {}
         self._maps_cache: dict[tuple[int, ...], tuple] = {}
         self._vals: dict[tuple[int, _AxisData], tuple[NDArray, NDArray]] = {}
-        self._tail = np.array([0.0, 1.0])
         self._build()
 
     def condensed(self, i: int, ad: _AxisData) -> _CondensedAxis:
@@ -1074,10 +1082,9 @@ class CondensedQP:
         self._x_ws = np.zeros(na * nv)
         self._y_ws = np.zeros(na * nin)
         # warm start: every variable and row block is N long, k-major: shift by one sample
-        k = np.arange(na * nv)
-        self._xs = k + (k % N < N - 1)
-        k = np.arange(na * nin)
-        self._ys = k + (k % N < N - 1)
+        k, r = np.arange(na * nv), np.arange(na * nin)
+        self._shift = (k + (k % N < N - 1), r + (r % N < N - 1))
+        self._q_varies = True
 
     def setup_osqp(self) -> None:
         """A new OSQP solver on the current matrices (placeholder ``q`` and bounds: every
@@ -1125,6 +1132,11 @@ class CondensedQP:
             m = self._maps_cache[key] = self._assemble([self.condensed(i, ad) for i, ad in enumerate(self.axes)])
         self._G, self._gidx, self._lo, self._hi, self._rate_rows, self.inv_sx, self.sx = m
         self._r = (self.nv, self.nv + self.nin)
+        N, na = self.N, self.na
+        v = np.zeros(3 * na * (N + 1) + self.nt + (N + 1) * na + na + 2)
+        v[-1] = 1.0  # [w, x0s, d, u_prev, 0, 1]: see _assemble
+        o = np.cumsum([0, 3 * na * (N + 1), self.nt, (N + 1) * na, na])
+        self._v = (v, (v[: o[1]].reshape(N + 1, 3 * na), v[o[1] : o[2]], v[o[2] : o[3]].reshape(N + 1, na), v[o[3] : o[4]]))
 
     def update_axis(self, i: int, ad: _AxisData) -> bool:
         """Write axis ``i``'s condensed blocks for a new model into ``P`` and ``A`` in place
@@ -1153,9 +1165,11 @@ class CondensedQP:
     def set_bounds(self, w: NDArray, x0s: NDArray, d: NDArray, u_prev: NDArray | None) -> NDArray:
         """Write ``q``, ``l``, ``u`` for one sample (arguments as :meth:`MpcQP.set_bounds`);
         returns the feedforward torques ``(N, n_axes)``."""
-        up = np.zeros(self.na) if u_prev is None else u_prev
-        dk = np.broadcast_to(d, (self.N + 1, self.na))
-        v = np.concatenate((w.ravel(), x0s, dk.ravel(), up, self._tail))
+        v, (vw, vx, vd, vu) = self._v
+        vw[:] = w
+        vx[:] = x0s
+        vd[:] = d  # (n_axes,) broadcast over the horizon, or (N+1, n_axes)
+        vu[:] = 0.0 if u_prev is None else u_prev
         out = np.matmul(self._G, v[self._gidx][:, :, None])[:, :, 0]
         a, b = self._r
         self.q = out[:, :a].ravel()
@@ -1166,22 +1180,6 @@ class CondensedQP:
             self.l[self._rate_rows] = -_INF
             self.u[self._rate_rows] = _INF
         return out[:, b:].T
-
-    def solve(self, shift: bool = True) -> tuple[NDArray, str, int]:
-        """Solve with the current ``q``, bounds, warm-started from the previous solution
-        shifted by one sample. Returns the scaled solution, the status and the iterations."""
-        ext = self._ext
-        ext.update_data_vec(q=self.q, l=self.l, u=self.u)
-        if shift:
-            ext.warm_start(self._x_ws[self._xs], self._y_ws[self._ys])
-        ext.solve()
-        info = ext.info
-        st = info.status
-        x = ext.solution.x
-        if st in _SOLVED:
-            self._x_ws = x.copy()
-            self._y_ws = ext.solution.y.copy()
-        return x, st, int(info.iter)
 
     def torques(self, z: NDArray) -> NDArray:
         """Planned torque deviations ``u~`` ``(N, n_axes)`` (N m) of a solution ``z``."""
@@ -1503,6 +1501,7 @@ class LinearMPC(_ModelCache, Controller):
             if self._stride < 1 or abs(self._stride * preview.dt - dt_mpc) > 1e-9 * dt_mpc:
                 raise DesignError(f"mpc: the preview spacing {preview.dt:g} s must divide the MPC period {dt_mpc:g} s")
         self._tau = dt_mpc * np.arange(N + 1)
+        self._now = np.zeros(6)
         self._el_key0 = self._key(el0)
         axes = [self._axis(0, self._el_key0), self._axis(1, 0)]
         qp_cls = CondensedQP if form == "condensed" else MpcQP
@@ -1582,9 +1581,11 @@ class LinearMPC(_ModelCache, Controller):
         if self.preview is None:
             return extrapolate(m.ref_angle, m.ref_rate, m.ref_accel, self._tau)
         w = self.preview.window(m.t, self.N + 1, self._stride)
-        now = np.concatenate((m.ref_angle, m.ref_rate, m.ref_accel))[_ANCHOR]  # [a, r, c] per axis
-        now -= w[0]
-        return w + now
+        now = self._now  # [angle, rate, accel] per axis
+        now[0::3] = m.ref_angle
+        now[1::3] = m.ref_rate
+        now[2::3] = m.ref_accel
+        return w + (now - w[0])
 
     # ------------------------------------------------------------ controller interface
     def step(self, m: Measurement) -> NDArray[np.float64]:
@@ -1613,8 +1614,8 @@ class LinearMPC(_ModelCache, Controller):
         st.iters.append(p.iters)
         u = self._next_move(p.ok, p.status, p.u, m, xs, ds if ds.ndim == 1 else ds[0])
         if self._dlim is not None:  # the hardware limits hold on every path (shifted, fallback)
-            u = np.clip(u, self._u - self._dlim, self._u + self._dlim)
-        np.clip(u, -self._tlim, self._tlim, out=self._u)
+            u = np.minimum(np.maximum(u, self._u - self._dlim), self._u + self._dlim)
+        np.minimum(np.maximum(u, -self._tlim), self._tlim, out=self._u)
         if self.timing:
             st.solve_s.append(_now() - t0)
             st.solve_cpu_s.append(_cpu() - c0)
