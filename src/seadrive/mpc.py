@@ -537,6 +537,10 @@ class _WarmSolve:
             self._y_ws = sol.y
         return x, st, int(info.iter)
 
+    def matrices(self) -> dict[str, NDArray]:
+        """The current ``P, q, A, l, u`` (dense copies), for inspection and tests."""
+        return {"P": self.P.toarray(), "q": self.q.copy(), "A": self.A.toarray(), "l": self.l.copy(), "u": self.u.copy()}
+
 
 class MpcQP(_WarmSolve):
     """The sparse OSQP problem of all axes, built once; re-solved with new bounds.
@@ -898,9 +902,6 @@ class MpcQP(_WarmSolve):
         """Planned state deviations ``(N+1, n_total)`` (SI) of a solution ``z``."""
         return z[: self.V_u].reshape(self.N + 1, self.nt) * self.sx
 
-    def matrices(self) -> dict[str, NDArray]:
-        """The current ``P, q, A, l, u`` (dense copies), for inspection and tests."""
-        return {"P": self.P.toarray(), "q": self.q.copy(), "A": self.A.toarray(), "l": self.l.copy(), "u": self.u.copy()}
 
 
 def _csc_with_order(rows, cols, vals, shape) -> tuple[sp.csc_matrix, NDArray]:
@@ -1185,9 +1186,6 @@ class CondensedQP(_WarmSolve):
         """Planned torque deviations ``u~`` ``(N, n_axes)`` (N m) of a solution ``z``."""
         return z.reshape(self.na, self.nv)[:, : self.N].T * self.su
 
-    def matrices(self) -> dict[str, NDArray]:
-        """The current ``P, q, A, l, u`` (dense copies), for inspection and tests."""
-        return {"P": self.P.toarray(), "q": self.q.copy(), "A": self.A.toarray(), "l": self.l.copy(), "u": self.u.copy()}
 
 
 # --------------------------------------------------------------------------------------
