@@ -903,7 +903,6 @@ class MpcQP(_WarmSolve):
         return z[: self.V_u].reshape(self.N + 1, self.nt) * self.sx
 
 
-
 def _csc_with_order(rows, cols, vals, shape) -> tuple[sp.csc_matrix, NDArray]:
     """A csc matrix of the coo entries (no duplicates) and, for each coo entry, its position
     in ``data``."""
@@ -1185,7 +1184,6 @@ class CondensedQP(_WarmSolve):
     def torques(self, z: NDArray) -> NDArray:
         """Planned torque deviations ``u~`` ``(N, n_axes)`` (N m) of a solution ``z``."""
         return z.reshape(self.na, self.nv)[:, : self.N].T * self.su
-
 
 
 # --------------------------------------------------------------------------------------
