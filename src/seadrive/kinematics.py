@@ -480,6 +480,7 @@ def reference(
     euler: ArrayLike | None = None,
     *,
     motion: ShipMotion | None = None,
+    frames: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Reference:
     """Deck-frame axis reference (angles, analytic rates and accelerations) for one target.
 
@@ -502,6 +503,9 @@ def reference(
     motion
         Ship motion to use instead of the design's own (:func:`seadrive.sea.ship_motion`:
         the ``[ship]`` harmonics, or one realisation of its ``[sea]``).
+    frames
+        :func:`frame_series` of this ``t`` and attitude when already computed: it does not
+        depend on the target (the simulator reuses it for every target of one sea).
 
     Returns
     -------
@@ -521,7 +525,9 @@ def reference(
         raise DesignError(f"target track has {track.t.size} samples but t has {t.size}")
     att = state.euler if euler is None else _check_euler(euler, t.size)
     heading = math.radians(design.ship.heading_deg)
-    c, dc, ddc = frame_series(att, state.euler_rate, state.euler_accel, heading, design.mount)
+    if frames is None:
+        frames = frame_series(att, state.euler_rate, state.euler_accel, heading, design.mount)
+    c, dc, ddc = frames
     u, u1, u2 = track.los, track.los_rate, track.los_accel
     if track.finite:
         d, d1, d2 = mount_displacement(state, design.mount, heading, att)

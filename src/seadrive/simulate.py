@@ -38,6 +38,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import io
+import math
 import os
 import shutil
 import subprocess
@@ -1296,13 +1297,17 @@ class Simulator:
         controller's ``y_ext`` ``(n, 9)``, the measured attitude and the target's true
         earth-frame direction from the mount.
         """
-        from .kinematics import mount_displacement, reference
+        from .kinematics import frame_series, mount_displacement, reference
 
         d = self.design
         sea = self.sea(duration_s, seed)
         t = sea["t"][:-1]
         track = target.track(t, d.ship)
-        ref = reference(d, track, t, motion=sea["meas"])
+        if "frames" not in sea:  # the measured attitude's frames: the same for every target
+            st = sea["meas"].sample(t)
+            sea["frames"] = frame_series(st.euler, st.euler_rate, st.euler_accel,
+                                         math.radians(d.ship.heading_deg), d.mount)
+        ref = reference(d, track, t, motion=sea["meas"], frames=sea["frames"])
         euler_meas = np.array(ref.euler, float)
         euler_meas[2] += sea["heading"]
         y_ext = np.column_stack(
