@@ -64,6 +64,9 @@ def unit_vector(az: ArrayLike, el: ArrayLike) -> NDArray[np.float64]:
         Azimuth (clockwise from x seen from above) and elevation (above the x-y plane), rad.
     """
     az, el = np.broadcast_arrays(np.asarray(az, float), np.asarray(el, float))
+    if az.ndim == 1 and az.size > 1 and np.all(az == az[0]) and np.all(el == el[0]):
+        # a fixed direction (a fixed target's true line of sight): the trig once, same bits
+        return np.repeat(unit_vector(az[:1], el[:1]), az.size, axis=1)
     out = np.empty((3,) + az.shape)
     ce = np.cos(el)
     np.multiply(ce, np.cos(az), out=out[0, ...])
