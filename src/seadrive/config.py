@@ -874,6 +874,9 @@ class MpcSection:
     nmpc_max_iter: int = param(20, doc="NLP iteration limit per solve", ge=1)
     nmpc_codegen: bool = param(False, doc="compile the NLP functions to C with gcc")
     nmpc_substeps: int = param(2, doc="RK4 steps per MPC sample in the NMPC model", ge=1, le=50)
+    nmpc_mechanics: Literal["design", "rigid"] = param(
+        "design", doc="NMPC prediction model: the drives' [drive.*] mechanics (two-mass: 8 states) or rigid (4)"
+    )
 
 
 @dataclass(frozen=True)

@@ -4,26 +4,39 @@ The prediction model is :class:`seadrive.plant.NonlinearPlant` in its differenti
 (``smooth=True``): both axes coupled, ``J_az(el)`` following the *predicted* elevation (with
 the Lagrangian coupling torques ``-J_az'(el) w_el w_az`` and ``J_az'(el) w_az^2 / 2``),
 smooth Coulomb friction ``-F_c(angle) tanh(w / w_s) - b w`` with its angle
-non-uniformity. By default rigid mechanics and no current loop (both are fast next to the
-MPC period; options below).
+non-uniformity. Mechanics as the design's ``[drive.*] mechanics`` (``[controller.mpc]
+nmpc_mechanics = "design"``, default) or rigid (``"rigid"``): the rigid model has 4 states
+(``az, az_rate, el, el_rate``), the two-mass one 8 (load angle and rate, motor angle and
+rate per axis; spring and damper between them, friction on the motor side). On a two-mass
+structure the rigid prediction does not see the modes and its loop can go unstable on them
+(tushev2015: the 46 Hz elevation mode). No current loop (fast next to the MPC period).
 
 The NLP (one ``nlpsol``, built once from SX with ``expand``)
 ------------------------------------------------------------
 Variables, scaled like the linear MPC (:mod:`seadrive.mpc`; Bryson sizes): state deviations
 ``xi_k = (x_k - x_ref_k) / s_x`` for ``k = 0..N`` and torque deviations
 ``mu_k = (u_k - u_ff_k) / s_u``. Parameters: the state estimate, the disturbance estimates,
-the reference window ``(N+1, 6)`` and the terminal weights. ``u_ff`` is the nonlinear model's
-own inverse dynamics along the reference (one Newton step from zero torque: exact for the
-rigid model, whose torque enters affinely). Shooting constraints
+the reference window ``(N+1, 6)`` and the terminal weights. ``x_ref`` and ``u_ff`` are the
+nonlinear model's own inverse dynamics along the reference: the torques and (two-mass) the
+motor angles that give the load and the motor the reference acceleration with the motor
+speed equal to the load speed (one Newton step from zero torque and twist: exact for the
+rigid model, whose torque enters affinely, and for the linear spring). Shooting constraints
 ``x_{k+1} = RK4(f, x_k, u_k)`` (``substeps`` steps per sample), the initial state, and
-hard torque and speed limits as constraints with constant bounds, so a new sample changes
-only the parameter vector. Cost: ``sum |xi_k|^2 + |mu_k|^2`` (angle and speed errors in their
-sizes) plus the Riccati terminal weight of the linear model at the current elevation.
+hard torque and (load) speed limits as constraints with constant bounds, so a new sample
+changes only the parameter vector. Cost: ``sum |xi_k|^2 + |mu_k|^2`` over the load angle and
+speed errors in their sizes (the linear MPC's ``Q``; the motor side carries no weight) plus
+the Riccati terminal weight of the linear model (same mechanics) at the current elevation.
 
-Disturbance: the linear observer of :mod:`seadrive.mpc` estimates a lumped input torque
-``d`` with a *linear* (viscous-only) model. The prediction adds ``d - b w_0 - F(w_0)``
-(``F`` the model friction at the estimated speed): equal to the observer at ``k = 0``, and the
-predicted friction *change* along the horizon (a velocity reversal) is the model's.
+Disturbance: the linear observer of :mod:`seadrive.mpc` estimates a lumped torque ``d`` on
+the load with a *linear* (viscous-only, coupling-free) model. The prediction adds two
+torques per axis, fixed over the horizon, that make the nonlinear model equal the
+observer's at ``k = 0``: ``e_m = -(F(x_0) + b w_m0)`` on the motor side (added to the torque
+command: cancels the model's dry friction at the estimated motor speed) and
+``e_l = d - T_lag(x_0)`` on the load (the observer's ``d`` less the model's own Lagrangian
+coupling torque, which ``d`` already contains). The predicted friction *change* along the
+horizon (a velocity reversal) is then the model's. (A disturbance on the load alone would
+twist the two-mass model's spring by ``F_c / k`` against the observer's estimate and leave a
+constant pointing offset: 7 arcsec on tushev2015's elevation, measured.)
 
 Warm start: the previous primal solution and both multipliers, shifted by one sample.
 Solvers: ``sqpmethod`` with ``qrqp`` (default) or ``osqp`` as QP solver, or ``ipopt``;
@@ -95,8 +108,13 @@ class NonlinearMPC(_ModelCache, Controller):
     hessian
         ``"gauss-newton"`` (default: the cost's Hessian, convex QPs) or ``"exact"`` (the
         Lagrangian's, by AD).
-    mechanics, current_loop, friction, variable_inertia
-        The prediction model (:class:`seadrive.plant.NonlinearPlant`, always ``smooth``).
+    mechanics
+        ``"design"`` (the ``[drive.*] mechanics``), ``"rigid"`` or ``"two_mass"``; ``None``:
+        ``[controller.mpc] nmpc_mechanics``. The observer and the terminal weights use the
+        linear models of the same mechanics.
+    current_loop, friction, variable_inertia
+        The prediction model (:class:`seadrive.plant.NonlinearPlant`, always ``smooth``;
+        ``current_loop`` must be ``False``).
     fallback
         Controller run after ``N`` failed samples in a row; ``None``: the saturated LQ law.
     el0
@@ -106,6 +124,19 @@ class NonlinearMPC(_ModelCache, Controller):
         plant's stick band).
     timing
         Record per-solve wall time (including the Python side) in ``stats``.
+
+    Attributes
+    ----------
+    plant, nx
+        The prediction model (:class:`seadrive.plant.NonlinearPlant`) and its state count.
+    dist : casadi.Function
+        ``e(x0, d)``: the disturbance torques ``[e_m (2), e_l (2)]`` (N m) the prediction adds
+        for the state estimate ``x0`` and the observer's ``d`` (module doc).
+    f_e, F_e : casadi.Function
+        ``xdot(x, u, e)`` of the prediction model with those torques, and its RK4 step over
+        one MPC period.
+    ref : casadi.Function
+        ``(x_ref, u_ff)(w_row, e)``: exact-tracking state and feedforward of one window row.
     """
 
     name = "nmpc"
@@ -123,7 +154,7 @@ class NonlinearMPC(_ModelCache, Controller):
         max_iter: int | None = None,
         substeps: int | None = None,
         hessian: str = "gauss-newton",
-        mechanics: str = "rigid",
+        mechanics: str | None = None,
         current_loop: bool = False,
         friction: str = "coulomb",
         variable_inertia: bool = True,
@@ -143,8 +174,12 @@ class NonlinearMPC(_ModelCache, Controller):
                 f"{design.source}: [controller.mpc] rate_hz = {s.rate_hz:g}: expected the drive rate {fs:g} Hz "
                 "divided by a whole number"
             )
-        if mechanics != "rigid" or current_loop:
-            raise DesignError("nmpc: the prediction model supports mechanics='rigid' without the current loop")
+        mech = s.nmpc_mechanics if mechanics is None else mechanics
+        if mech not in ("design", "rigid", "two_mass"):
+            raise DesignError(f"nmpc: mechanics {mech!r}: expected 'design', 'rigid' or 'two_mass'")
+        if current_loop:
+            raise DesignError("nmpc: the prediction model has no current loop (current_loop=False)")
+        mech_override = None if mech == "design" else mech
         self.design = design
         self.dt = 1.0 / fs
         self.decim = int(round(ratio))
@@ -169,13 +204,14 @@ class NonlinearMPC(_ModelCache, Controller):
         sm = {ax: dc.replace(getattr(drives, ax), stick_speed_deg_s=max(friction_smoothing_deg_s, getattr(drives, ax).stick_speed_deg_s)) for ax in ("azimuth", "elevation")}
         self.model_design = dc.replace(design, drive=dc.replace(drives, **sm))
         self.plant = NonlinearPlant(
-            self.model_design, variable_inertia=variable_inertia, friction=friction, smooth=True, mechanics=mechanics, current_loop=False
+            self.model_design, variable_inertia=variable_inertia, friction=friction, smooth=True, mechanics=mech_override,
+            current_loop=False,
         )
-        names = self.plant.state_names
-        if names != ("az", "az_rate", "el", "el_rate"):
-            raise DesignError(f"nmpc: unexpected plant states {names}")
-        # the linear side: observer and terminal weights, per elevation bucket
-        self.model_fn = design_model_fn(design, self.dt_mpc, variable_inertia=variable_inertia, mechanics="rigid")
+        self.mechanics = dict(self.plant.mechanics)
+        self._layout()
+        # the linear side: observer and terminal weights, per elevation bucket (the same
+        # mechanics: its states per axis are the plant's, in the plant's order)
+        self.model_fn = design_model_fn(design, self.dt_mpc, variable_inertia=variable_inertia, mechanics=mech_override)
         self.el_step = math.radians(s.el_update_deg)
         sig_d = [s.disturbance_rate_nm_s * self.dt_mpc] * 2
         sig_y = []
@@ -205,10 +241,35 @@ class NonlinearMPC(_ModelCache, Controller):
         self._tlim = np.array([lim.torque for lim in self.limits])
         self.reset()
 
+    # ------------------------------------------------------------------ state layout
+    def _layout(self) -> None:
+        """Where each axis' states lie in the plant's state vector (rigid: angle, rate;
+        two-mass: load angle, load rate, motor angle, motor rate; azimuth block first)."""
+        names = self.plant.state_names
+        self.nx = nx = len(names)
+        self._slices, self._i_angle, self._i_rate, self._i_motor_rate, self._i_motor = [], [], [], [], []
+        o = 0
+        for tag in ("az", "el"):
+            two = f"{tag}_motor" in names
+            block = [tag, f"{tag}_rate"] + ([f"{tag}_motor", f"{tag}_motor_rate"] if two else [])
+            if list(names[o : o + len(block)]) != block:
+                raise DesignError(f"nmpc: unexpected plant states {names} (current loop / LuGre states are not modelled)")
+            self._slices.append(slice(o, o + len(block)))
+            self._i_angle.append(o)
+            self._i_rate.append(o + 1)
+            self._i_motor.append(o + 2 if two else None)
+            self._i_motor_rate.append(o + 3 if two else o + 1)
+            o += len(block)
+        if o != nx:
+            raise DesignError(f"nmpc: unexpected plant states {names}")
+        # the states the cost weighs: the load (pointing) angle and speed, as the linear MPC's
+        # Q = c_angle' c_angle / e_a^2 + c_speed' c_speed / e_s^2 (the motor side is free)
+        self._i_cost = sorted(self._i_angle + self._i_rate)
+
     # ------------------------------------------------------------------ linear side: _ModelCache
 
     def _terminal(self) -> NDArray:
-        """Scaled terminal weights of both axes, flattened (2 x 2 each)."""
+        """Scaled terminal weights of both axes, flattened (n_i x n_i each)."""
         out = []
         for ad in self.observer.axes:
             out.append((ad.p_term * ad.sx[:, None] * ad.sx[None, :]).ravel())
@@ -216,71 +277,123 @@ class NonlinearMPC(_ModelCache, Controller):
 
     # ------------------------------------------------------------------ the NLP
     def _build(self) -> None:
-        N = self.N
+        N, nx = self.N, self.nx
         f = self.plant.f
-        F = rk4(f, self.dt_mpc, self.substeps)
         w_ = self.weights
-        sx = np.array([w_[0].angle, w_[0].speed, w_[1].angle, w_[1].speed])
+        # per-state scales: angles (load and motor) in the angle size, speeds in the speed size
+        sx = np.empty(nx)
+        for i in range(2):
+            sl = self._slices[i]
+            for j in range(sl.start, sl.stop):
+                sx[j] = w_[i].speed if j in (self._i_rate[i], self._i_motor_rate[i]) else w_[i].angle
         su = np.array([w_[0].torque, w_[1].torque])
         self._sx, self._su = sx, su
         sxd = ca.DM(sx)
         sud = ca.DM(su)
         tl = ca.DM([lim.torque for lim in self.limits])
         vl = ca.DM([lim.speed for lim in self.limits])
-        # the disturbance the prediction adds: the observer's at k = 0 (see module doc)
-        x0s = ca.SX.sym("x0", 4)
+        i_rate, i_mrate = self._i_rate, self._i_motor_rate
+        # the disturbance torques the prediction adds (see module doc), e = [e_m (2), e_l (2)]:
+        # e_m on the motor side (added to the torque command) cancels, at the estimated state,
+        # what the model's friction has beyond the observer's viscous term; e_l on the load
+        # (the wind input) is the observer's d less the model's own Lagrangian coupling there
+        x0s = ca.SX.sym("x0", nx)
         ds = ca.SX.sym("d", 2)
         fr0 = self.plant.aux(x0s, ca.DM.zeros(2), ca.DM.zeros(self.plant.n_exo))[1]
         b = ca.DM([self.design.loads.azimuth.viscous_nm_s_rad, self.design.loads.elevation.viscous_nm_s_rad])
-        dist = ca.Function("dist", [x0s, ds], [ds - b * ca.vertcat(x0s[1], x0s[3]) - fr0])
-        # one shooting interval, SX: scaled deviations in, defect, torque and speed out
-        xk, xk1 = ca.SX.sym("xi", 4), ca.SX.sym("xi1", 4)
-        mk = ca.SX.sym("mu", 2)
-        wk, wk1 = ca.SX.sym("wr", 6), ca.SX.sym("wr1", 6)
-        e = ca.SX.sym("e", 2)
-        wv = ca.vertcat(ca.SX.zeros(6), e)
-        xrk = ca.vertcat(wk[0], wk[1], wk[3], wk[4])
-        xrk1 = ca.vertcat(wk1[0], wk1[1], wk1[3], wk1[4])
-        # feedforward: inverse dynamics along the reference (one Newton step from u = 0;
-        # exact for the rigid model, whose torque enters affinely inside the limits)
-        u0 = ca.DM.zeros(2)
+        mt = self.design.mount
+        j0 = mt.azimuth.inertia_el0
+        j90 = mt.azimuth.j90 if self.plant.variable_inertia else j0
+        el0, waz0, wel0 = x0s[self._i_angle[1]], x0s[i_rate[0]], x0s[i_rate[1]]
+        djaz = (j90 - j0) * ca.sin(2 * el0)
+        lag0 = ca.vertcat(-djaz * wel0 * waz0, 0.5 * djaz * waz0**2)
+        e_m0 = -(fr0 + b * ca.vertcat(x0s[i_mrate[0]], x0s[i_mrate[1]]))
+        dist = ca.Function("dist", [x0s, ds], [ca.vertcat(e_m0, ds - lag0)], ["x0", "d"], ["e"])
+        self.dist = dist
+        # the prediction model with the disturbance torques
+        xs0, us0, es0 = ca.SX.sym("x", nx), ca.SX.sym("u", 2), ca.SX.sym("e", 4)
+        fe = ca.Function("f_e", [xs0, us0, es0], [f(xs0, us0 + es0[0:2], ca.vertcat(ca.SX.zeros(6), es0[2:4]))], ["x", "u", "e"], ["xdot"])
+        F = rk4(fe, self.dt_mpc, self.substeps)
+        self.f_e, self.F_e = fe, F
+        # the reference state and feedforward of one window row: the model's own inverse
+        # dynamics. Unknowns: the torques and (two-mass) the motor angles; the motor speeds
+        # equal the load speeds (a constant twist); equations: load and motor accelerations
+        # equal the reference acceleration. One Newton step from zero torque and zero twist:
+        # exact for the rigid model (torque enters affinely) and, up to the friction angle
+        # factor at the twist (~1e-5 rad), for the two-mass one (the spring is linear)
+        wr = ca.SX.sym("wr", 6)
+        e = ca.SX.sym("e", 4)
         uu = ca.SX.sym("uu", 2)
-        acc_k = ca.vertcat(wk[2], wk[5])
-        spd = f(xrk, uu, wv)[[1, 3]]
-        jac = ca.substitute(ca.jacobian(spd, uu), uu, u0)
-        a0 = ca.substitute(spd, uu, u0)
-        uff = ca.solve(jac, acc_k - a0)
+        two = [i for i in range(2) if self._i_motor[i] is not None]
+        thm = ca.SX.sym("thm", len(two))
+        xs_ = [None] * nx
+        for i in range(2):
+            xs_[self._i_angle[i]] = wr[3 * i]
+            xs_[i_rate[i]] = wr[3 * i + 1]
+        for j, i in enumerate(two):
+            xs_[self._i_motor[i]] = thm[j]
+            xs_[i_mrate[i]] = wr[3 * i + 1]
+        xsym = ca.vertcat(*xs_)
+        acc = [wr[2], wr[5]]
+        xd = fe(xsym, uu, e)
+        res = ca.vertcat(*[xd[i_rate[i]] - acc[i] for i in range(2)], *[xd[i_mrate[i]] - acc[i] for i in two])
+        vv = ca.vertcat(uu, thm)
+        v0 = ca.vertcat(ca.SX.zeros(2), *[wr[3 * i] for i in two])
+        jac0 = ca.substitute(ca.jacobian(res, vv), vv, v0)
+        res0 = ca.substitute(res, vv, v0)
+        v1 = v0 - ca.solve(jac0, res0)
+        xref = ca.substitute(xsym, thm, v1[2:]) if two else xsym
+        ref = ca.Function("ref", [wr, e], [xref, v1[:2]], ["wr", "e"], ["x_ref", "u_ff"])
+        self.ref = ref
+        # one shooting interval, SX: scaled deviations in, defect, torque and speed out
+        xk, xk1 = ca.SX.sym("xi", nx), ca.SX.sym("xi1", nx)
+        mk = ca.SX.sym("mu", 2)
+        xrk, xrk1 = ca.SX.sym("xr", nx), ca.SX.sym("xr1", nx)
+        uff = ca.SX.sym("uff", 2)
         x_k = xrk + sxd * xk
         x_k1 = xrk1 + sxd * xk1
         u_k = uff + sud * mk
-        defect = (F(x_k, u_k, wv) - x_k1) / sxd
+        defect = (F(x_k, u_k, e) - x_k1) / sxd
         stage = ca.Function(
-            "stage", [xk, xk1, mk, wk, wk1, e], [defect, u_k / tl, ca.vertcat(x_k1[1], x_k1[3]) / vl, u_k],
-            ["xi", "xi1", "mu", "wr", "wr1", "e"], ["defect", "u_scaled", "speed_scaled", "u"],
+            "stage", [xk, xk1, mk, xrk, xrk1, uff, e],
+            [defect, u_k / tl, ca.vertcat(x_k1[i_rate[0]], x_k1[i_rate[1]]) / vl, u_k],
+            ["xi", "xi1", "mu", "xr", "xr1", "uff", "e"], ["defect", "u_scaled", "speed_scaled", "u"],
         )
         self.stage = stage
         stages = stage.map(N)
+        refs = ref.map(N + 1)
         # the NLP (MX over the mapped SX interval: the derivatives are maps of the interval's)
-        z = ca.MX.sym("z", 4 * (N + 1) + 2 * N)
-        p = ca.MX.sym("p", 4 + 2 + 6 * (N + 1) + 8)
-        xi = ca.reshape(z[: 4 * (N + 1)], 4, N + 1)
-        mu = ca.reshape(z[4 * (N + 1) :], 2, N)
-        p_x0, p_d = p[0:4], p[4:6]
-        p_w = ca.reshape(p[6 : 6 + 6 * (N + 1)], 6, N + 1)
+        npt = sum((sl.stop - sl.start) ** 2 for sl in self._slices)
+        z = ca.MX.sym("z", nx * (N + 1) + 2 * N)
+        p = ca.MX.sym("p", nx + 2 + 6 * (N + 1) + npt)
+        xi = ca.reshape(z[: nx * (N + 1)], nx, N + 1)
+        mu = ca.reshape(z[nx * (N + 1) :], 2, N)
+        p_x0, p_d = p[0:nx], p[nx : nx + 2]
+        p_w = ca.reshape(p[nx + 2 : nx + 2 + 6 * (N + 1)], 6, N + 1)
         ev = dist(p_x0, p_d)
-        dfc, us_, vs_, u_abs = stages(xi[:, :N], xi[:, 1:], mu, p_w[:, :N], p_w[:, 1:], ca.repmat(ev, 1, N))
-        xr0 = ca.vertcat(p_w[0, 0], p_w[1, 0], p_w[3, 0], p_w[4, 0])
-        g = ca.vertcat(xi[:, 0] - (p_x0 - xr0) / sxd, ca.vec(dfc), ca.vec(us_), ca.vec(vs_))
-        lbg = [0.0] * (4 * (N + 1)) + [-1.0] * (4 * N)
-        ubg = [0.0] * (4 * (N + 1)) + [1.0] * (4 * N)
+        xr_all, uff_all = refs(p_w, ca.repmat(ev, 1, N + 1))
+        dfc, us_, vs_, u_abs = stages(
+            xi[:, :N], xi[:, 1:], mu, xr_all[:, :N], xr_all[:, 1:], uff_all[:, :N], ca.repmat(ev, 1, N)
+        )
+        g = ca.vertcat(xi[:, 0] - (p_x0 - xr_all[:, 0]) / sxd, ca.vec(dfc), ca.vec(us_), ca.vec(vs_))
+        lbg = [0.0] * (nx * (N + 1)) + [-1.0] * (4 * N)
+        ubg = [0.0] * (nx * (N + 1)) + [1.0] * (4 * N)
+        i_cost = self._i_cost
+        slices = self._slices
 
         def cost_of(zz, pp):
-            xi_ = ca.reshape(zz[: 4 * (N + 1)], 4, N + 1)
-            mu_ = zz[4 * (N + 1) :]
-            pt = pp[6 + 6 * (N + 1) :]
-            pa, pe = ca.reshape(pt[0:4], 2, 2), ca.reshape(pt[4:8], 2, 2)
-            xa, xe = xi_[0:2, N], xi_[2:4, N]
-            return ca.sumsqr(xi_[:, 1:N]) + ca.sumsqr(mu_) + ca.dot(xa, ca.mtimes(pa, xa)) + ca.dot(xe, ca.mtimes(pe, xe))
+            xi_ = ca.reshape(zz[: nx * (N + 1)], nx, N + 1)
+            mu_ = zz[nx * (N + 1) :]
+            pt = pp[nx + 2 + 6 * (N + 1) :]
+            c = ca.sumsqr(xi_[i_cost, 1:N]) + ca.sumsqr(mu_)
+            o = 0
+            for sl in slices:
+                n = sl.stop - sl.start
+                pa = ca.reshape(pt[o : o + n * n], n, n)
+                xa = xi_[sl.start : sl.stop, N]
+                c = c + ca.dot(xa, ca.mtimes(pa, xa))
+                o += n * n
+            return c
 
         cost = cost_of(z, p)
         nlp = {"x": z, "p": p, "f": cost, "g": g}
@@ -288,8 +401,9 @@ class NonlinearMPC(_ModelCache, Controller):
         if self.hessian == "gauss-newton":
             # every cost term is a square of a linear function of the variables: the
             # Gauss-Newton Hessian is the cost's own (constant but for the terminal weight
-            # parameters), the constraints' curvature is left out; it is positive definite,
-            # so the QPs are convex, and it costs nothing to evaluate
+            # parameters), the constraints' curvature is left out; it is positive
+            # semidefinite (two-mass: the motor states carry no weight, the dynamics fix
+            # them), so the QPs are convex, and it costs nothing to evaluate
             zs_, ps_ = ca.SX.sym("z", z.numel()), ca.SX.sym("p", p.numel())
             lam_f = ca.SX.sym("lam_f")
             lam_g = ca.SX.sym("lam_g", len(lbg))
@@ -329,10 +443,15 @@ class NonlinearMPC(_ModelCache, Controller):
                     "tol_pr": self.tol,
                     "tol_du": self.tol,
                     "min_step_size": 1e-12,
-                    "convexify_strategy": "regularize",
                     "error_on_fail": False,
                 }
             )
+            if self.hessian == "exact":
+                # the Lagrangian's Hessian may be indefinite. Not with Gauss-Newton: its PSD
+                # Hessian needs none, and "regularize" (a Gershgorin bound) shifts it by a
+                # multiple of the identity when the two-mass terminal weight is not diagonally
+                # dominant: damped steps, 50 iterations without convergence (measured)
+                opts["convexify_strategy"] = "regularize"
         else:
             raise DesignError(f"nmpc: solver {self.solver_name!r}: expected 'sqpmethod' or 'ipopt'")
         opts["expand"] = True  # one SX graph: evaluated ~10x faster than the MX map in the VM
@@ -360,11 +479,11 @@ class NonlinearMPC(_ModelCache, Controller):
         self.ng = len(lbg)
         # shift permutation of the warm start (the last sample repeated)
         zs = np.arange(self.nz)
-        zs[: 4 * N] += 4
-        zs[4 * (N + 1) : 4 * (N + 1) + 2 * (N - 1)] += 2
+        zs[: nx * N] += nx
+        zs[nx * (N + 1) : nx * (N + 1) + 2 * (N - 1)] += 2
         gs = np.arange(self.ng)
-        gs[4 : 4 * N] += 4
-        r_u = 4 * (N + 1)
+        gs[nx : nx * N] += nx
+        r_u = nx * (N + 1)
         gs[r_u : r_u + 2 * (N - 1)] += 2
         r_v = r_u + 2 * N
         gs[r_v : r_v + 2 * (N - 1)] += 2
@@ -398,7 +517,9 @@ class NonlinearMPC(_ModelCache, Controller):
         return w + now
 
     def plan(self, w: NDArray, xhat: NDArray, dhat: NDArray, *, shift: bool = True) -> dict:
-        """Solve for the state estimate ``xhat = [az, az_rate, el, el_rate]`` (SI), the
+        """Solve for the state estimate ``xhat`` (SI, in :attr:`plant` ``.state_names`` order:
+        ``[az, az_rate, el, el_rate]`` rigid, with the motor angle and rate after each axis'
+        load angle and rate when two-mass), the
         disturbance estimates ``dhat`` (N m) and the reference window ``w`` (``(N+1, 6)``).
 
         Returns ``{"u": (2, N) torques (N m), "ok", "status", "iters"}``.
@@ -451,7 +572,7 @@ class NonlinearMPC(_ModelCache, Controller):
         return self._u.copy()
 
     def _fallback_axes(self) -> list[tuple[_AxisData, slice]]:
-        return [(ad, slice(2 * i, 2 * i + 2)) for i, ad in enumerate(self.observer.axes)]
+        return list(zip(self.observer.axes, self._slices, strict=True))
 
 
 _DERIVED = {
