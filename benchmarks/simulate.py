@@ -14,7 +14,13 @@ two trajectories must agree to rounding: the benchmark prints the largest differ
 axis angles (arcsec). python-control is timed on ``--pc-seconds`` of simulated time (it is
 linear in the number of samples) and scaled to 60 s; the scaling is printed.
 
-    .venv/bin/python benchmarks/simulate.py [--json] [--repeat 5] [--pc-seconds 3] [--grid]
+``--mpc`` also times a Python-stepped controller (``designs/tushev2015_mpc.toml``, the OSQP MPC
+at 500 Hz holding its torque over 4 drive periods) over ``--mpc-seconds``: the plant advanced
+sample by sample (``rollout_python(hold=False)``, one plant-period call per sample) against
+advanced over each held torque in one compiled call, each run from the same never-run
+controller (a fork), and prints the largest difference of the two time series.
+
+    .venv/bin/python benchmarks/simulate.py [--json] [--repeat 5] [--pc-seconds 3] [--grid] [--mpc]
 """
 
 from __future__ import annotations
@@ -86,6 +92,38 @@ def python_control_loop(sim: Simulator):
     return loop
 
 
+def mpc_hold(seconds: float) -> dict:
+    """The MPC of tushev2015_mpc over ``seconds``: sample by sample vs held, side by side."""
+    from seadrive.controllers import Controller
+    from seadrive.mpc import LinearMPC
+    from seadrive.simulate import _in_fork, rollout_python
+
+    note = ""
+    if LinearMPC.hold_periods is Controller.hold_periods:  # until seadrive.mpc states it itself
+        def hold_periods(self):
+            return 1 if (self._in_fallback and self.fallback is not None) else self.decim - (self._k - 1) % self.decim
+
+        LinearMPC.hold_periods = hold_periods
+        note = " (LinearMPC given the decim hold rule here)"
+    sim = Simulator(load_design(ROOT / "designs" / "tushev2015_mpc.toml"))
+    target, _ = _single_target(sim.design)
+    inp = sim.inputs(target, duration_s=seconds)
+    ref = inp["ref"]
+    x0 = sim.plant.x0(float(ref.az[0]), float(ref.el[0]), float(ref.az_rate[0]), float(ref.el_rate[0]))
+
+    def run(**kw):
+        t0 = time.perf_counter()
+        ro = rollout_python(sim.spec, sim.controller, x0, inp["w"], inp["y_ext"], **kw)
+        return time.perf_counter() - t0, ro
+
+    slow_s, slow = _in_fork(run, hold=False)
+    held_s, held = _in_fork(run, lib=sim._lib)
+    diff = max(float(np.max(np.abs(getattr(held, k) - getattr(slow, k)))) for k in ("x", "u", "u_cmd"))
+    return {"mpc_seconds_simulated": seconds, "mpc_sample_by_sample_s": slow_s, "mpc_held_s": held_s,
+            "mpc_ratio": slow_s / held_s, "mpc_plant_calls_sample_by_sample": slow.info["plant_calls"],
+            "mpc_plant_calls_held": held.info["plant_calls"], "mpc_max_abs_difference": diff, "mpc_note": note}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -93,6 +131,8 @@ def main() -> None:
     ap.add_argument("--pc-seconds", type=float, default=3.0, help="simulated seconds of the python-control run")
     ap.add_argument("--controller", default="cascade", help="controller name")
     ap.add_argument("--grid", action="store_true", help="also time the --grid run of the default study")
+    ap.add_argument("--mpc", action="store_true", help="also time the MPC stepped from Python, held vs sample by sample")
+    ap.add_argument("--mpc-seconds", type=float, default=20.0, help="simulated seconds of the MPC runs")
     args = ap.parse_args()
     design = load_design(ROOT / "designs" / "tushev2015.toml")
 
@@ -167,6 +207,8 @@ def main() -> None:
             out["load_average_1min"] = os.getloadavg()[0]
             out["grid_points"] = len(doc["grid"]["az_deg"]) * len(doc["grid"]["el_deg"])
             out["grid_workers"] = doc["workers"]
+    if args.mpc:
+        out.update(mpc_hold(args.mpc_seconds))
     if args.json:
         print(json.dumps(out))
         return
@@ -179,6 +221,11 @@ def main() -> None:
     print(f"  ratio python-control / seadrive: {out['ratio_python_control_over_loop']:.0f}x (loop), "
           f"{out['ratio_python_control_over_run']:.0f}x (whole run)  (target >= 100x)")
     print(f"  same accuracy: max |angle difference| over the python-control run {diff:.2e} arcsec")
+    if args.mpc:
+        print(f"  MPC stepped from Python, {args.mpc_seconds:g} s simulated{out['mpc_note']}: sample by sample "
+              f"{out['mpc_sample_by_sample_s']:.2f} s, held torque advanced in one call {out['mpc_held_s']:.2f} s "
+              f"({out['mpc_plant_calls_held']} plant calls instead of {out['mpc_plant_calls_sample_by_sample']}); "
+              f"ratio {out['mpc_ratio']:.1f}x; max |difference| {out['mpc_max_abs_difference']:.1e}")
     if args.grid:
         print(f"  --grid: {out['grid_points']} points in {out['grid_s']:.1f} s wall on {out['grid_workers']} processes, "
               f"{out['grid_cpu_s']:.1f} CPU-s in all (load average {out['load_average_1min']:.1f} on "

@@ -585,3 +585,34 @@ def test_grid_with_a_python_stepped_controller_equals_single_runs(mpc_sim, tmp_p
         one = _in_fork(_point_doc, mpc_sim, az, 30)["pointing_error_arcsec"]["los"]
         assert doc["pointing_error_arcsec"]["los"]["rms"][0][j] == pytest.approx(one["rms"], rel=1e-12)
         assert doc["pointing_error_arcsec"]["los"]["max"][0][j] == pytest.approx(one["max"], rel=1e-12)
+
+
+def test_a_synthesised_controller_is_read_back_from_the_cache(tushev, monkeypatch, tmp_path):
+    """The cascade synthesised once is kept: a second simulator of the same design reads it
+    back without synthesising (make_controller is not called) and compiles the same loop; a
+    changed design synthesises again."""
+    import seadrive.controllers as controllers
+    from seadrive.simulate import Simulator, cached_controller
+
+    monkeypatch.setenv("SEADRIVE_CACHE", str(tmp_path))
+    d = _short(tushev, 0.2, 0.1)
+    first = Simulator(d, "cascade")
+    assert len(list(tmp_path.glob("controller_*.pkl"))) == 1
+
+    def refuse(*a, **k):
+        raise AssertionError("synthesised again")
+
+    monkeypatch.setattr(controllers, "make_controller", refuse)
+    again = Simulator(d, "cascade")
+    assert again.controller is not first.controller
+    assert again._fn.serialize() == first._fn.serialize() and again._lib is first._lib
+    calls = []
+
+    def counting(*a):
+        calls.append(a)
+        return first.controller  # a stand-in: what is checked is that the synthesis is asked for
+
+    monkeypatch.setattr(controllers, "make_controller", counting)
+    other = dc.replace(d, drive=dc.replace(d.drive, azimuth=dc.replace(d.drive.azimuth, delay_s=0.0)))
+    cached_controller(other, "cascade")
+    assert len(calls) == 1 and len(list(tmp_path.glob("controller_*.pkl"))) == 2

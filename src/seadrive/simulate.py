@@ -29,8 +29,17 @@ over the run in one of two ways:
 - ``backend="vm"``: CasADi ``mapaccum`` in chunks in the CasADi virtual machine (no compiler
   needed; several times slower). Used automatically if compilation fails.
 
-A plain :class:`~seadrive.controllers.Controller` (MPC) is stepped from Python, the plant
-period being one compiled CasADi call per sample.
+A plain :class:`~seadrive.controllers.Controller` (MPC) is stepped from Python. After each
+``step`` the controller says (:meth:`~seadrive.controllers.Controller.hold_periods`, default
+1) how many drive periods its torque holds whatever the measurements in between (an MPC
+solving every ``decim``-th sample: ``decim``); the plant is advanced that many periods in one
+call of a compiled driver (:func:`compile_hold`; CasADi ``mapaccum`` without a compiler), and
+``step`` is then called at each of those samples with the measurement it would have seen
+(encoder angles of the states just produced, quantised, through the delay line). A torque
+other than the promised one re-advances the plant from that sample, so the result is always
+the sample-by-sample one (``rollout_python(..., hold=False)``, kept as the reference).
+On the grid, a Python-stepped controller runs each point in a fork of the process holding the
+never-run controller, so that no point depends on which points ran before it in its process.
 """
 
 from __future__ import annotations
@@ -76,6 +85,7 @@ __all__ = [
     "TERMS",
     "without",
     "grid_point_target",
+    "cached_controller",
     "Simulator",
     "meets_goal",
     "job_single",
@@ -1162,6 +1172,61 @@ def _sample_uniform(motion, t):
     return ShipState.from_series(t, rot, tra)
 
 
+_SOURCE_DIGEST: list[str] = []
+
+
+def _source_digest() -> str:
+    """SHA-256 of the package's modules and of the numerical libraries' versions: any change
+    invalidates the cached controllers."""
+    if not _SOURCE_DIGEST:
+        from importlib.metadata import PackageNotFoundError, version
+
+        h = hashlib.sha256()
+        for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
+            h.update(f.name.encode() + f.read_bytes())
+        for dist in ("control", "casadi", "numpy", "scipy"):
+            try:
+                h.update(f"{dist}={version(dist)}".encode())
+            except PackageNotFoundError:
+                h.update(f"{dist}=?".encode())
+        _SOURCE_DIGEST.append(h.hexdigest())
+    return _SOURCE_DIGEST[0]
+
+
+def cached_controller(design: Design, name: str):
+    """:func:`seadrive.controllers.make_controller`, the synthesised
+    :class:`~seadrive.controllers.SymbolicController` kept under :func:`cache_dir` (pickled,
+    keyed by the SHA-256 of the design's full ``repr``, the name and the package's source).
+
+    The cascade synthesis takes seconds (it dominates the limiting-term study's nine
+    variants); the same design with the same code gives the same controller, so a re-run
+    reads it back (the restored controller's CasADi update is the same function, the compiled
+    loop the same library). Controllers that are not symbolic (MPC) are built every time.
+    """
+    import pickle
+
+    from .controllers import SymbolicController, make_controller
+
+    key = hashlib.sha256(repr((design, name, _source_digest())).encode()).hexdigest()[:24]
+    path = cache_dir() / f"controller_{key}.pkl"
+    try:
+        ctl = pickle.loads(path.read_bytes())
+        if isinstance(ctl, SymbolicController):
+            return ctl
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
+        pass
+    ctl = make_controller(design, name)
+    if isinstance(ctl, SymbolicController):
+        try:
+            data = pickle.dumps(ctl)
+        except (pickle.PicklingError, TypeError, AttributeError):
+            return ctl
+        with tempfile.NamedTemporaryFile(dir=path.parent, delete=False, suffix=".tmp") as f:
+            f.write(data)
+        os.replace(f.name, path)  # atomic: a concurrent reader sees the whole file or none
+    return ctl
+
+
 class Simulator:
     """The closed loop of one design and controller, built (and compiled) once, run many times.
 
@@ -1204,12 +1269,10 @@ class Simulator:
         if isinstance(controller, Controller):
             self.controller = controller
         else:
-            from .controllers import make_controller
-
             if controller is None:
                 ctl = getattr(design, "controller", None)
                 controller = ctl.default if ctl is not None else "cascade"
-            self.controller = make_controller(design, controller)
+            self.controller = cached_controller(design, controller)
         self.name = getattr(self.controller, "name", str(controller))
         dt = self.sensors.dt
         if abs(getattr(self.controller, "dt", dt) - dt) > 1e-12 * dt:
