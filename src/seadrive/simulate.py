@@ -1172,31 +1172,34 @@ def _sample_uniform(motion, t):
     return ShipState.from_series(t, rot, tra)
 
 
-_SOURCE_DIGEST: list[str] = []
+#: Modules that only register other controllers: their code is not on a cascade's synthesis path.
+_REGISTRANTS = ("seadrive.mpc", "seadrive.nmpc")
 
 
-def _source_digest() -> str:
-    """SHA-256 of the package's modules and of the numerical libraries' versions: any change
-    invalidates the cached controllers."""
-    if not _SOURCE_DIGEST:
-        from importlib.metadata import PackageNotFoundError, version
+def _code_digest(modules: list[str]) -> str:
+    """SHA-256 of the source files of ``modules`` (seadrive modules) and of the numerical
+    libraries' versions."""
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
 
-        h = hashlib.sha256()
-        for f in sorted(Path(__file__).resolve().parent.glob("*.py")):
-            h.update(f.name.encode() + f.read_bytes())
-        for dist in ("control", "casadi", "numpy", "scipy"):
-            try:
-                h.update(f"{dist}={version(dist)}".encode())
-            except PackageNotFoundError:
-                h.update(f"{dist}=?".encode())
-        _SOURCE_DIGEST.append(h.hexdigest())
-    return _SOURCE_DIGEST[0]
+    h = hashlib.sha256()
+    for name in modules:
+        f = getattr(sys.modules.get(name), "__file__", None)
+        h.update(name.encode() + (Path(f).read_bytes() if f else b"?"))
+    for dist in ("control", "casadi", "numpy", "scipy"):
+        try:
+            h.update(f"{dist}={version(dist)}".encode())
+        except PackageNotFoundError:
+            h.update(f"{dist}=?".encode())
+    return h.hexdigest()
 
 
 def cached_controller(design: Design, name: str):
     """:func:`seadrive.controllers.make_controller`, the synthesised
     :class:`~seadrive.controllers.SymbolicController` kept under :func:`cache_dir` (pickled,
-    keyed by the SHA-256 of the design's full ``repr``, the name and the package's source).
+    under the SHA-256 of the design's full ``repr`` and the name, with a digest of the
+    source of every seadrive module loaded when it was synthesised and of the numerical
+    libraries' versions: a change to any of them synthesises again).
 
     The cascade synthesis takes seconds (it dominates the limiting-term study's nine
     variants); the same design with the same code gives the same controller, so a re-run
@@ -1204,21 +1207,23 @@ def cached_controller(design: Design, name: str):
     loop the same library). Controllers that are not symbolic (MPC) are built every time.
     """
     import pickle
+    import sys
 
     from .controllers import SymbolicController, make_controller
 
-    key = hashlib.sha256(repr((design, name, _source_digest())).encode()).hexdigest()[:24]
+    key = hashlib.sha256(repr((design, name)).encode()).hexdigest()[:24]
     path = cache_dir() / f"controller_{key}.pkl"
     try:
-        ctl = pickle.loads(path.read_bytes())
-        if isinstance(ctl, SymbolicController):
+        modules, digest, ctl = pickle.loads(path.read_bytes())
+        if isinstance(ctl, SymbolicController) and _code_digest(modules) == digest:
             return ctl
     except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
         pass
     ctl = make_controller(design, name)
     if isinstance(ctl, SymbolicController):
+        modules = sorted(m for m in list(sys.modules) if m.startswith("seadrive.") and m not in _REGISTRANTS)
         try:
-            data = pickle.dumps(ctl)
+            data = pickle.dumps((modules, _code_digest(modules), ctl))
         except (pickle.PicklingError, TypeError, AttributeError):
             return ctl
         with tempfile.NamedTemporaryFile(dir=path.parent, delete=False, suffix=".tmp") as f:
