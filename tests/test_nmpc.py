@@ -190,8 +190,8 @@ def test_two_mass_nmpc_is_stable_and_accurate_on_the_two_mass_telescope(two_mass
     """On the two-mass structure (40/46 Hz modes) the NMPC predicting with the two-mass model
     keeps the pointing error small with every NLP solved; the rigid NMPC's loop, same weights
     and rate, goes unstable on the 46 Hz elevation mode. Measured: two-mass NMPC los RMS
-    0.030 arcsec, max 0.069 over 0.3-1.0 s, no failed solve; rigid NMPC los RMS 1240 arcsec
-    over 0.1-0.3 s, 81 of 150 solves failing."""
+    0.031 arcsec, max 0.069 over 0.3-1.0 s, no failed solve; rigid NMPC los RMS 510 arcsec
+    over 0.1-0.3 s, 76 of 150 solves failing."""
     res, ctl = two_mass_runs["design"]
     assert ctl.nx == 8
     los = res.errors.stats["los"]

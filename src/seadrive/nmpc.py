@@ -200,8 +200,19 @@ class NonlinearMPC(_ModelCache, Controller):
         self.weights, self.limits = design_weights_limits(design, s)
         # the prediction model: the plant's own, differentiable, its friction sign smoothed
         # over friction_smoothing (the plant's stick band of 0.01 deg/s makes the friction
-        # torque jump within one RK4 step and the NLP fail to converge at speed reversals)
-        sm = {ax: dc.replace(getattr(drives, ax), stick_speed_deg_s=max(friction_smoothing_deg_s, getattr(drives, ax).stick_speed_deg_s)) for ax in ("azimuth", "elevation")}
+        # torque jump within one RK4 step and the NLP fail to converge at speed reversals).
+        # The model's own torque clip is moved out of the way (4 x the limit): the NLP bounds
+        # the command |u| <= torque_max itself, and the motor-side disturbance e_m is added to
+        # u before that clip; at the real limit the clipped u + e_m had a zero derivative and
+        # SQP and IPOPT cycled without converging (20 arcsec transient of benchmarks/mpc.py)
+        sm = {
+            ax: dc.replace(
+                getattr(drives, ax),
+                stick_speed_deg_s=max(friction_smoothing_deg_s, getattr(drives, ax).stick_speed_deg_s),
+                torque_max_nm=4.0 * getattr(drives, ax).torque_max_nm,
+            )
+            for ax in ("azimuth", "elevation")
+        }
         self.model_design = dc.replace(design, drive=dc.replace(drives, **sm))
         self.plant = NonlinearPlant(
             self.model_design, variable_inertia=variable_inertia, friction=friction, smooth=True, mechanics=mech_override,
