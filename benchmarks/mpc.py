@@ -14,7 +14,9 @@ loop tracking the Table I reference of ``designs/tushev2015.toml`` ([simulation]
 * nonlinear: seadrive's CasADi NMPC against do-mpc on the same discrete model (RK4 of
   ``NonlinearPlant(smooth=True)``, rigid, coupled, J_az(el), smooth friction), horizon,
   weights, bounds and tolerance; plant = the same model with finer RK4, wind torque as the
-  unknown disturbance, an initial offset (the transient) then steady tracking.
+  unknown disturbance, an initial offset (the transient) then steady tracking. Then the
+  two-mass NMPC (8 states, ``mechanics="two_mass"``) alone on the smooth two-mass model, same
+  loop (``nmpc_two_mass_n20``: timing and tracking, no do-mpc pair).
 
 Per-step times include the Python-side update (observer, bounds/parameters, warm start,
 reading the solution). Medians are what to read: the machine is shared. The plants read the
@@ -174,17 +176,24 @@ class PythonControlMPC:
 # --------------------------------------------------------------------------------------
 # nonlinear pair
 # --------------------------------------------------------------------------------------
-def nonlinear_loop(design, pv: Preview, n: int, offset_arcsec: float, controller: str, codegen: bool, tol: float):
-    """Closed loop of the smooth rigid nonlinear model (RK4, 8 steps per sample) under the
-    NMPC or do-mpc; starts ``offset_arcsec`` off the reference (the transient)."""
+def nonlinear_loop(design, pv: Preview, n: int, offset_arcsec: float, controller: str, codegen: bool, tol: float,
+                   mechanics: str = "rigid"):
+    """Closed loop of the smooth nonlinear model (rigid or two-mass, as the prediction; RK4, 8
+    steps per sample) under the NMPC or do-mpc; starts ``offset_arcsec`` off the reference
+    (the transient)."""
     from seadrive.nmpc import NonlinearMPC, rk4
 
     # for do-mpc the NMPC object only lends its observer, feedforward and model functions
-    nm = NonlinearMPC(design, pv, codegen=codegen and controller == "nmpc", tol=tol, fallback=None)
+    nm = NonlinearMPC(design, pv, codegen=codegen and controller == "nmpc", tol=tol, fallback=None, mechanics=mechanics)
     plant = nm.plant
     Fp = rk4(plant.f, nm.dt_mpc, 8)
     w0 = pv.window(0.0, 1, 1)[0]
-    x = np.array([w0[0], w0[1], w0[3], w0[4]]) + offset_arcsec * ARCSEC * np.array([1.0, 0.0, -1.0, 0.0])
+    ia, ie = plant.index("az"), plant.index("el")
+    x = plant.x0(w0[0], w0[3], w0[1], w0[4])
+    for tag, sgn in (("az", 1.0), ("el", -1.0)):  # the offset on the whole axis (no twist)
+        for name in (tag, f"{tag}_motor"):
+            if name in plant.state_names:
+                x[plant.index(name)] += sgn * offset_arcsec * ARCSEC
     dm = None
     if controller == "do_mpc":
         dm = DoMpc(nm, tol)
@@ -193,7 +202,7 @@ def nonlinear_loop(design, pv: Preview, n: int, offset_arcsec: float, controller
     for k in range(n):
         t = k * nm.dt_mpc
         w = pv.window(t, 2, nm._stride)
-        m = measurement(t, [x[0], x[2]], w[0])
+        m = measurement(t, [x[ia], x[ie]], w[0])
         t0, c0 = time.perf_counter(), time.process_time()
         if dm is None:
             u = nm.step(m)
@@ -209,8 +218,8 @@ def nonlinear_loop(design, pv: Preview, n: int, offset_arcsec: float, controller
         wv = np.zeros(plant.n_exo)
         wv[6:8] = wind(t)
         x = np.asarray(Fp(x, u, wv)).ravel()
-        err.append([x[0] - w[1][0], x[2] - w[1][3]])
-        els.append(x[2])
+        err.append([x[ia] - w[1][0], x[ie] - w[1][3]])
+        els.append(x[ie])
     stats = nm.stats if dm is None else dm.stats
     return times, cpus, iters, np.array(err), np.array(els), stats
 
@@ -233,10 +242,10 @@ class DoMpc:
         u = model.set_variable("_u", "u", shape=(2, 1))
         wr = model.set_variable("_tvp", "wr", shape=(6, 1))
         uff = model.set_variable("_tvp", "uff", shape=(2, 1))
-        e = model.set_variable("_tvp", "e", shape=(2, 1))
+        e = model.set_variable("_tvp", "e", shape=(4, 1))
         pt = model.set_variable("_tvp", "pt", shape=(8, 1))
-        F = rk4(nm.plant.f, nm.dt_mpc, nm.substeps)
-        model.set_rhs("x", F(x, u, ca.vertcat(ca.SX.zeros(6), e)))
+        F = rk4(nm.f_e, nm.dt_mpc, nm.substeps)  # the NMPC's model with its disturbance torques
+        model.set_rhs("x", F(x, u, e))
         model.setup()
         self.mpc = mpc = do_mpc.controller.MPC(model)
         mpc.settings.n_horizon = N
@@ -261,7 +270,7 @@ class DoMpc:
             mpc.scaling["_x", "x", i] = s
         self._tmpl = mpc.get_tvp_template()
         self._w = np.zeros((N + 1, 6))
-        self._e = np.zeros(2)
+        self._e = np.zeros(4)
         self._uffs = np.zeros((2, N))
 
         def tvp_fun(t_now):
@@ -286,9 +295,7 @@ class DoMpc:
         xs, ds = nm.observer.update(m.angle, self._u, w[0])
         p = np.concatenate([xs, ds, w.ravel(), nm._pt])
         self._uffs = self._uff_fn(p, np.zeros(nm.nz)).full()  # u at mu = 0: the feedforward
-        fr0 = np.asarray(nm.plant.aux(xs, np.zeros(2), np.zeros(nm.plant.n_exo))[1]).ravel()
-        b = np.array([nm.design.loads.azimuth.viscous_nm_s_rad, nm.design.loads.elevation.viscous_nm_s_rad])
-        self._e = ds - b * xs[[1, 3]] - fr0
+        self._e = np.asarray(nm.dist(xs, ds)).ravel()  # the NMPC's disturbance torques
         self._w = w
         if self._first:
             self.mpc.x0 = xs
@@ -375,6 +382,19 @@ def main() -> None:
             f"CPU median transient {np.median(cc[1:tr]):.0f} us, steady {np.median(cc[tr:]):.0f} us, p99 {np.percentile(cc[1:], 99):.0f} us; "
             f"failures {st.failures}; los RMS steady {rms[f'{name}_n20']:.4f}, transient {rms[f'{name}_n20_transient']:.3f} arcsec"
         )
+
+    # the two-mass NMPC (8 states) on the smooth two-mass model: timing and tracking, no pair
+    times, cpus, iters, err, el, st = nonlinear_loop(
+        design, pv, args.nmpc_steps, args.offset_arcsec, "nmpc", args.codegen, tol, mechanics="two_mass"
+    )
+    tr = args.transient
+    out["nmpc_two_mass_n20"] = summary(times[1:], iters[1:])
+    rms["nmpc_two_mass_n20"] = los_rms(err[tr:], el[tr:])
+    tt = np.asarray(times) * 1e6
+    log(
+        f"nmpc two-mass N=20: {out['nmpc_two_mass_n20']}; wall median transient {np.median(tt[1:tr]):.0f} us, "
+        f"steady {np.median(tt[tr:]):.0f} us; failures {st.failures}; los RMS steady {rms['nmpc_two_mass_n20']:.4f} arcsec"
+    )
 
     out["ratio_python_control_over_osqp_n20"] = out["python_control_n20"]["median_us"] / out["osqp_n20"]["median_us"]
     out["ratio_do_mpc_over_nmpc_n20"] = out["do_mpc_n20"]["median_us"] / out["nmpc_n20"]["median_us"]
