@@ -220,6 +220,7 @@ def test_failed_solves_use_the_shifted_plan_then_the_fallback(form):
     closed_loop(ctl, pv, 50, x0)  # a good plan exists
     assert ctl.stats.failures == 0
     ctl.qp.solver.update_settings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12)
+    ctl.qp._USABLE = frozenset()  # and no early stop is applied
     us, _, _ = closed_loop(ctl, pv, 25, x0)
     st = ctl.stats
     assert st.failures == 25
@@ -307,6 +308,7 @@ def test_hold_periods_is_a_promise_the_controller_keeps():
     for k, h in enumerate(hs):
         assert np.all(us[k : k + h] == us[k])
     ctl.qp.solver.update_settings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12)  # every solve fails from now on
+    ctl.qp._USABLE = frozenset()  # and no early stop is applied
     hs.clear()
     us, _, _ = closed_loop(ctl, pv, 80, x0)
     assert ctl.stats.fallback > 0 and hs[-1] == 1

@@ -467,7 +467,8 @@ class Plan:
     iters
         OSQP iterations.
     ok
-        The solve succeeded (``solved``).
+        The plan may be applied: solved, or stopped early primal feasible (see
+        :meth:`_WarmSolve.solve`).
     """
 
     u: NDArray[np.float64]
@@ -519,9 +520,16 @@ class _WarmSolve:
     ``_ext`` (OSQP's compiled solver), ``q``, ``l``, ``u``, ``_q_varies``, ``_shift``,
     ``_x_ws``, ``_y_ws``."""
 
+    #: statuses whose iterate is used when it is primal feasible to 10 x eps_abs: OSQP stopped
+    #: short of the optimality tolerance (the dual residual), not of the constraints
+    _USABLE = frozenset({"maximum iterations reached", "solved inaccurate"})
+
     def solve(self, shift: bool = True) -> tuple[NDArray, str, int]:
         """Solve with the current vectors. Returns the scaled primal solution, the status and
-        the iterations."""
+        the iterations; ``self.usable`` says whether the solution may be applied: solved,
+        or stopped early (iteration limit, inaccurate) at a primal residual below 10 x
+        ``eps_abs`` (constraints met to that, optimality not yet; real-time MPC applies
+        such iterates, and the hardware limits are clipped anyway)."""
         ext = self._ext
         ext.update_data_vec(q=self.q if self._q_varies else None, l=self.l, u=self.u)
         if shift:
@@ -532,7 +540,9 @@ class _WarmSolve:
         st = info.status
         sol = ext.solution
         x = sol.x  # a copy of the solver's vector
-        if st in _SOLVED:
+        ok = st in _SOLVED or (st in self._USABLE and info.prim_res <= 10.0 * ext.get_settings().eps_abs)
+        self.usable = ok
+        if ok:
             self._x_ws = x
             self._y_ws = sol.y
         return x, st, int(info.iter)
@@ -1198,7 +1208,10 @@ class MpcStats:
     solves
         QP solves.
     failures
-        Solves that did not succeed (iteration limit, infeasible, ...).
+        Solves whose result was not applied (infeasible, or stopped early and not primal
+        feasible).
+    early
+        Solves stopped early (iteration limit, inaccurate) but primal feasible, applied.
     shifted
         Samples that applied the previous plan, shifted.
     fallback
@@ -1216,6 +1229,7 @@ class MpcStats:
 
     solves: int = 0
     failures: int = 0
+    early: int = 0
     shifted: int = 0
     fallback: int = 0
     updates: int = 0
@@ -1232,6 +1246,7 @@ class MpcStats:
         return {
             "solves": self.solves,
             "failures": self.failures,
+            "early": self.early,
             "shifted": self.shifted,
             "fallback": self.fallback,
             "updates": self.updates,
@@ -1563,7 +1578,7 @@ class LinearMPC(_ModelCache, Controller):
         uff = qp.set_bounds(w, xhat * qp.inv_sx, dhat, u_prev)
         z, status, iters = qp.solve()
         u = uff + qp.torques(z)
-        return Plan(u=u.T, z=z, status=status, iters=iters, ok=status in _SOLVED)
+        return Plan(u=u.T, z=z, status=status, iters=iters, ok=qp.usable)
 
     def window(self, m: Measurement) -> NDArray:
         """The reference over the horizon at the measurement's time.
@@ -1608,6 +1623,8 @@ class LinearMPC(_ModelCache, Controller):
         st = self.stats
         st.solves += 1
         st.iters.append(p.iters)
+        if p.ok and p.status not in _SOLVED:
+            st.early += 1
         u = self._next_move(p.ok, p.status, p.u, m, xs, ds if ds.ndim == 1 else ds[0])
         if self._dlim is not None:  # the hardware limits hold on every path (shifted, fallback)
             u = np.minimum(np.maximum(u, self._u - self._dlim), self._u + self._dlim)
