@@ -396,3 +396,26 @@ def test_the_plan_carries_a_friction_reversal_ahead():
     # moving forward the motor pushes against +fc of friction, after the reversal against -fc
     assert steps[0] == pytest.approx(-2 * fc, rel=0.05)
     assert abs(steps[1]) < 0.05 * 2 * fc  # J a is constant: no step without the model
+
+
+def test_early_stopped_iterates_that_meet_the_constraints_are_applied():
+    """At 3 OSQP iterations per sample, solves in the saturated transient of a 400 arcsec
+    start stop short of optimality: those that meet the constraints are applied (``early``)
+    instead of going to the fallback, so the fallback runs less than when every early stop
+    counts as failed; the torque limit holds and the loop settles on the reference."""
+    tmax = 150.0
+    lim = [AxisLimits(torque=2000.0, speed=0.5), AxisLimits(torque=tmax, speed=0.5)]
+    pv = sine_preview()
+    x0 = [np.array([0.0, 0.05]), np.array([0.502, 0.035])]
+    stats = []
+    for accept in (True, False):
+        ctl = LinearMPC(model_fn, [W, W], lim, 20, DT, DT, preview=pv, el0=0.5, sigma_d=[4.0, 4.0], sigma_y=[2.5e-7, 2.5e-7], max_iter=3)
+        if not accept:
+            ctl.qp._USABLE = frozenset()
+        us, _, err = closed_loop(ctl, pv, 1500, x0)
+        stats.append(ctl.stats)
+        assert np.all(np.abs(us[:, 1]) <= tmax)
+        assert np.abs(err[-200:]).max() < 1 * ARCSEC
+    assert stats[0].early > 20 and stats[1].early == 0
+    assert stats[0].fallback + stats[0].early <= stats[1].fallback + 5  # early stops replace fallback samples
+    assert stats[0].fallback < stats[1].fallback
