@@ -1226,9 +1226,12 @@ def cached_controller(design: Design, name: str):
             data = pickle.dumps((modules, _code_digest(modules), ctl))
         except (pickle.PicklingError, TypeError, AttributeError):
             return ctl
-        with tempfile.NamedTemporaryFile(dir=path.parent, delete=False, suffix=".tmp") as f:
-            f.write(data)
-        os.replace(f.name, path)  # atomic: a concurrent reader sees the whole file or none
+        try:
+            with tempfile.NamedTemporaryFile(dir=path.parent, delete=False, suffix=".tmp") as f:
+                f.write(data)
+            os.replace(f.name, path)  # atomic: a concurrent reader sees the whole file or none
+        except OSError:  # a cache that cannot be written costs the next run time, not this one
+            pass
     return ctl
 
 
