@@ -942,29 +942,44 @@ class SimResult:
 # figures
 # --------------------------------------------------------------------------------------
 def plot_errors(res: SimResult):
-    """Pointing errors versus time (arcsec), the ship attitude beneath (deg)."""
+    """Pointing errors versus time (arcsec): the drive errors (``los`` and the axes) on their
+    own scale, ``total_los`` (the INS error the reference inherits, tens of arcsec) beneath
+    on its own, and the ship attitude (deg)."""
     import matplotlib.pyplot as plt
 
     from . import plots  # noqa: F401  (selects the Agg backend)
     from .metrics import ARCSEC
 
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True, height_ratios=[2, 1])
     s = res.errors.series
-    for key, style in (("total_los", dict(color="0.6", lw=0.8)), ("los", dict(color="C3", lw=0.9)),
-                       ("azimuth", dict(color="C0", lw=0.6)), ("elevation", dict(color="C2", lw=0.6))):
+    has_total = "total_los" in s
+    n = 3 if has_total else 2
+    fig, axes = plt.subplots(n, 1, figsize=(9, 8.0 if has_total else 6.5), sharex=True,
+                             height_ratios=[2, 1, 1][:n])
+    ax = axes[0]
+    for key, style in (("los", dict(color="C3", lw=0.9)), ("azimuth", dict(color="C0", lw=0.6)),
+                       ("elevation", dict(color="C2", lw=0.6))):
         if key in s:
             st = res.errors.stats[key]
             ax.plot(res.t, s[key] / ARCSEC, label=f"{key}: RMS {st.rms:.3g}, max {st.max:.3g}", **style)
-    ax.axvspan(res.t[0], res.settle_s, color="0.9", zorder=-1, label=f"settling ({res.settle_s:g} s, excluded)")
     st = res.errors.stats["los"]
     lim = max(5 * st.p95, 1.2 * st.max, 1e-3)
-    if "total_los" in s:
-        lim = max(lim, 1.2 * res.errors.stats["total_los"].max)
     ax.set_ylim(-lim, lim)
-    ax.set_ylabel("pointing error (arcsec)")
+    ax.set_ylabel("drive error (arcsec)")
     ax.set_title(f"{res.info.get('design', '')}: {res.controller}, target {res.info.get('target', '')}")
-    ax.legend(fontsize=7, loc="upper right", ncol=2)
-    ax.grid(alpha=0.3)
+    panels = [ax]
+    if has_total:
+        axt = axes[1]
+        st = res.errors.stats["total_los"]
+        axt.plot(res.t, s["total_los"] / ARCSEC, color="0.4", lw=0.8,
+                 label=f"total_los (with the INS error): RMS {st.rms:.3g}, max {st.max:.3g}")
+        axt.set_ylim(0, 1.1 * max(st.max, 1e-3))
+        axt.set_ylabel("total LOS (arcsec)")
+        panels.append(axt)
+    for a in panels:
+        a.axvspan(res.t[0], res.settle_s, color="0.9", zorder=-1, label=f"settling ({res.settle_s:g} s, excluded)")
+        a.legend(fontsize=7, loc="upper right", ncol=2)
+        a.grid(alpha=0.3)
+    ax2 = axes[-1]
     for i, name in enumerate(("roll", "pitch", "yaw")):
         v = np.rad2deg(res.euler[i] - (res.euler[i].mean() if name == "yaw" else 0.0))
         ax2.plot(res.t, v, lw=0.9, label=name + (" (about the mean heading)" if name == "yaw" else ""))
@@ -977,29 +992,27 @@ def plot_errors(res: SimResult):
 
 
 def plot_histogram(res: SimResult):
-    """Histograms of the errors after the settling window (arcsec)."""
+    """Histograms of the errors after the settling window (arcsec): ``los``, the axes, and
+    ``total_los``, each on its own scale."""
     import matplotlib.pyplot as plt
 
     from . import plots  # noqa: F401
     from .metrics import ARCSEC
 
     keep = res.t >= res.settle_s
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for key in ("los", "total_los"):
-        if key in res.errors.series:
-            color = "C3" if key == "los" else "0.5"
+    panels = [[("los", "C3")], [("azimuth", "C0"), ("elevation", "C2")]]
+    if "total_los" in res.errors.series:
+        panels.append([("total_los", "0.5")])
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4))
+    xlabels = ["drive line-of-sight error (arcsec)", "axis error, on sky (arcsec)", "total line-of-sight error (arcsec)"]
+    for ax, keys, xl in zip(axes, panels, xlabels, strict=False):
+        for key, color in keys:
             st = res.errors.stats[key]
-            axes[0].hist(res.errors.series[key][keep] / ARCSEC, bins=100, alpha=0.6, density=True, color=color,
-                         label=f"{key}: RMS {st.rms:.3g}, p95 {st.p95:.3g}, max {st.max:.3g}")
-    axes[0].set_xlabel("line-of-sight error (arcsec)")
+            ax.hist(res.errors.series[key][keep] / ARCSEC, bins=100, alpha=0.6, density=True, color=color,
+                    label=f"{key}: RMS {st.rms:.3g}, p95 {st.p95:.3g}, max {st.max:.3g}")
+        ax.set_xlabel(xl)
+        ax.legend(fontsize=7)
     axes[0].set_ylabel("probability density (1/arcsec)")
-    axes[0].legend(fontsize=7)
-    for key, color in (("azimuth", "C0"), ("elevation", "C2")):
-        st = res.errors.stats[key]
-        axes[1].hist(res.errors.series[key][keep] / ARCSEC, bins=100, alpha=0.6, density=True, color=color,
-                     label=f"{key}: RMS {st.rms:.3g}, max {st.max:.3g}")
-    axes[1].set_xlabel("axis error, on sky (arcsec)")
-    axes[1].legend(fontsize=7)
     fig.suptitle(f"{res.controller}: error distribution for t >= {res.settle_s:g} s")
     fig.tight_layout()
     return fig
