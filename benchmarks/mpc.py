@@ -41,7 +41,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from seadrive.config import load_design  # noqa: E402
+from seadrive.config import MpcSection, load_design  # noqa: E402
 from seadrive.controllers import Measurement  # noqa: E402
 from seadrive.kinematics import reference  # noqa: E402
 from seadrive.mpc import ARCSEC, Preview, make_mpc  # noqa: E402
@@ -332,6 +332,10 @@ def main() -> None:
         design,
         drive=dc.replace(drv, azimuth=dc.replace(drv.azimuth, delay_s=0.0), elevation=dc.replace(drv.elevation, delay_s=0.0)),
     )
+    # the benchmark's problem: the [controller.mpc] defaults (1 arcsec / 0.01 deg/s / 100 N m
+    # weights, no friction model, so that python-control solves the same QP), whatever the
+    # design's own tuning
+    design = dc.replace(design, controller=dc.replace(design.controller, mpc=MpcSection()))
     out: dict = {}
     rms: dict = {}
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print  # --json: the log on stderr
