@@ -18,18 +18,29 @@ from seadrive.mpc import ARCSEC, LinearMPC
 
 
 @pytest.fixture(scope="module")
-def nmpc_pair(tushev):
+def tushev_mpc0(tushev):
+    """tushev2015 with the [controller.mpc] defaults (1 arcsec / 0.01 deg/s / 100 N m weights):
+    the problem the comparisons below were written for, whatever the design's own tuning."""
+    import dataclasses as dc
+
+    from seadrive.config import MpcSection
+
+    return dc.replace(tushev, controller=dc.replace(tushev.controller, mpc=MpcSection()))
+
+
+@pytest.fixture(scope="module")
+def nmpc_pair(tushev_mpc0):
     """The rigid NMPC (CasADi VM, tight tolerance) and a linear MPC on the rigid linear models
     of the same design, same weights, limits, horizon and rate, at EL 30 deg."""
     from seadrive.mpc import design_model_fn, design_weights_limits, mpc_settings
     from seadrive.nmpc import NonlinearMPC
 
     el = math.radians(30.0)
-    nm = NonlinearMPC(tushev, None, horizon=12, tol=1e-10, max_iter=50, el0=el, fallback=None, mechanics="rigid")
-    s = mpc_settings(tushev)
-    w, lims = design_weights_limits(tushev, s)
+    nm = NonlinearMPC(tushev_mpc0, None, horizon=12, tol=1e-10, max_iter=50, el0=el, fallback=None, mechanics="rigid")
+    s = mpc_settings(tushev_mpc0)
+    w, lims = design_weights_limits(tushev_mpc0, s)
     lin = LinearMPC(
-        design_model_fn(tushev, nm.dt_mpc, mechanics="rigid"), w, lims, 12, nm.dt_mpc, nm.dt, el0=el, eps=1e-9, max_iter=50000
+        design_model_fn(tushev_mpc0, nm.dt_mpc, mechanics="rigid"), w, lims, 12, nm.dt_mpc, nm.dt, el0=el, eps=1e-9, max_iter=50000
     )
     return nm, lin, el
 
@@ -98,7 +109,7 @@ def test_nmpc_holds_the_torque_limit_in_a_large_step(nmpc_pair):
     assert np.any(np.abs(r["u"][0]) >= tl[0] * (1 - 1e-3)) and np.any(np.abs(r["u"][1]) >= tl[1] * (1 - 1e-3))
 
 
-def test_nmpc_solvers_agree(tushev):
+def test_nmpc_solvers_agree(tushev_mpc0):
     """sqpmethod with qrqp, sqpmethod with OSQP and IPOPT reach the same optimum (three
     different algorithms on the one NLP)."""
     from seadrive.nmpc import NonlinearMPC
@@ -110,7 +121,7 @@ def test_nmpc_solvers_agree(tushev):
     xh = np.array([0.1 + 5 * ARCSEC, 0.05, 0.5 - 3 * ARCSEC, 0.0])
     plans = []
     for kw in ({"solver": "sqpmethod", "qpsol": "qrqp"}, {"solver": "sqpmethod", "qpsol": "osqp"}, {"solver": "ipopt"}):
-        nm = NonlinearMPC(tushev, None, horizon=N, tol=1e-9, max_iter=100, fallback=None, el0=0.5, mechanics="rigid", **kw)
+        nm = NonlinearMPC(tushev_mpc0, None, horizon=N, tol=1e-9, max_iter=100, fallback=None, el0=0.5, mechanics="rigid", **kw)
         r = nm.plan(w, xh, np.array([10.0, -5.0]), shift=False)
         assert r["ok"], kw
         plans.append(r["u"])
@@ -128,7 +139,7 @@ def _tracking_window(el: float, N: int, dt: float) -> np.ndarray:
     return w
 
 
-def test_two_mass_nmpc_and_linear_two_mass_mpc_agree(tushev):
+def test_two_mass_nmpc_and_linear_two_mass_mpc_agree(tushev_mpc0):
     """The two-mass NMPC (8 states: load and motor angle and rate per axis) against the linear
     MPC on the linear two-mass models (no current loop), same weights, horizon and rate, at
     EL 30 deg: (1) at the exact-tracking state with no disturbance both plans are the same
@@ -140,11 +151,11 @@ def test_two_mass_nmpc_and_linear_two_mass_mpc_agree(tushev):
     from seadrive.nmpc import NonlinearMPC
 
     el, N = math.radians(30.0), 12
-    nm = NonlinearMPC(tushev, None, horizon=N, tol=1e-10, max_iter=50, el0=el, fallback=None)
+    nm = NonlinearMPC(tushev_mpc0, None, horizon=N, tol=1e-10, max_iter=50, el0=el, fallback=None)
     assert nm.plant.state_names == ("az", "az_rate", "az_motor", "az_motor_rate", "el", "el_rate", "el_motor", "el_motor_rate")
-    s = mpc_settings(tushev)
-    w8, lims = design_weights_limits(tushev, s)
-    lin = LinearMPC(design_model_fn(tushev, nm.dt_mpc), w8, lims, N, nm.dt_mpc, nm.dt, el0=el, eps=1e-9, max_iter=50000)
+    s = mpc_settings(tushev_mpc0)
+    w8, lims = design_weights_limits(tushev_mpc0, s)
+    lin = LinearMPC(design_model_fn(tushev_mpc0, nm.dt_mpc), w8, lims, N, nm.dt_mpc, nm.dt, el0=el, eps=1e-9, max_iter=50000)
     assert lin.qp.nt == 8  # the linear MPC predicts with the two-mass models too
     w = _tracking_window(el, N, nm.dt_mpc)
     d = np.zeros(2)
