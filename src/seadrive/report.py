@@ -1189,10 +1189,11 @@ job("models", files=_cli_files("MODELS_FILES"), applies=_needs("drive", "study")
 job("design", files=_cli_files("DESIGN_FILES"), applies=_needs("drive", "controller.cascade"))
 job("simulate", files=_sim_files("SINGLE_FILES"), applies=_needs("drive"))
 job("simulate:grid", files=_sim_files("GRID_FILES"), applies=_needs("drive", "study"), grid=True)
-#: elevation of the report's constant-vs-variable-inertia runs: the top of the paper's grid, where
-#: J_az(el) is furthest from J_az0 (at EL 0 the two plants are the same by definition);
-#: ``seadrive simulate --compare-inertia`` itself runs 0, 30, 60 and 75 deg
-REPORT_INERTIA_EL_DEG = (75.0,)
+#: elevations of the report's constant-vs-variable-inertia runs: up to the top of the paper's
+#: grid, where J_az(el) is furthest from J_az0 (at EL 0 the two plants are the same by
+#: definition), three so the figure shows the trend; ``seadrive simulate --compare-inertia``
+#: itself runs 0, 30, 60 and 75 deg
+REPORT_INERTIA_EL_DEG = (30.0, 60.0, 75.0)
 
 
 def _job_compare_inertia(design: Design, folder: Path, *, quiet: bool = False) -> dict[str, Any]:
