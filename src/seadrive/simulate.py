@@ -1217,7 +1217,8 @@ def cached_controller(design: Design, name: str):
     The cascade synthesis takes seconds (it dominates the limiting-term study's nine
     variants); the same design with the same code gives the same controller, so a re-run
     reads it back (the restored controller's CasADi update is the same function, the compiled
-    loop the same library). Controllers that are not symbolic (MPC) are built every time.
+    loop the same library). Controllers that are not symbolic (MPC) are built every time, with
+    the cached cascade as their fallback.
     """
     import pickle
     import sys
@@ -1232,6 +1233,12 @@ def cached_controller(design: Design, name: str):
             return ctl
     except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError, ValueError):
         pass
+    if name in ("mpc", "nmpc"):  # built every time, but their fallback cascade comes from the cache
+        try:
+            fallback = cached_controller(design, "cascade")
+        except DesignError:  # no classical design to fall back on: the MPC's saturated LQ law
+            fallback = None
+        return make_controller(design, name, fallback=fallback)
     ctl = make_controller(design, name)
     if isinstance(ctl, SymbolicController):
         modules = sorted(m for m in list(sys.modules) if m.startswith("seadrive.") and m not in _REGISTRANTS)
