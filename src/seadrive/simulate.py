@@ -1534,14 +1534,25 @@ def job_single(design: Design, folder: Path, *, controller=None, quiet: bool = F
 
     sim = Simulator(design, controller)
     res = sim.run()
+    doc = res.to_dict()
+    stats = getattr(sim.controller, "stats", None)  # an MPC's solve statistics
+    if stats is not None and hasattr(stats, "to_dict"):
+        doc["controller_stats"] = stats.to_dict()
     files = [
-        write_json(folder / "simulate.json", res.to_dict()),
+        write_json(folder / "simulate.json", doc),
         write_text(folder / "timeseries.csv", res.timeseries_csv()),
         save_figure(plot_errors(res), folder / "simulate_errors.png"),
         save_figure(plot_histogram(res), folder / "simulate_histogram.png"),
         save_figure(plot_torque(res), folder / "simulate_torque.png"),
     ]
     lines = _summary_lines(res)
+    if "controller_stats" in doc:
+        cs = doc["controller_stats"]
+        lines.append(
+            f"{res.controller}: {cs['solves']} solves, per step median {cs['median_us']:.0f} us, p99 {cs['p99_us']:.0f} us "
+            f"(incl. the Python side), {cs['failures']} failed, {cs.get('early', 0)} stopped early (applied), "
+            f"{cs['fallback']} fallback steps"
+        )
     out = {"result": res, "files": files}
     if not quiet:
         print("\n".join(lines))
