@@ -616,3 +616,23 @@ def test_a_synthesised_controller_is_read_back_from_the_cache(tushev, monkeypatc
     other = dc.replace(d, drive=dc.replace(d.drive, azimuth=dc.replace(d.drive.azimuth, delay_s=0.0)))
     cached_controller(other, "cascade")
     assert len(calls) == 1 and len(list(tmp_path.glob("controller_*.pkl"))) == 2
+
+
+def test_grid_points_of_other_code_are_not_reused(tushev, tmp_path, monkeypatch):
+    """The key of a stored grid point covers the closed loop's source: the same design with
+    one line of seadrive.plant changed gets another key (its points are recomputed, not
+    resumed), the unchanged code the same key."""
+    import shutil
+    from pathlib import Path
+
+    from seadrive import simulate
+
+    pkg = Path(simulate.__file__).resolve().parent
+    copy = tmp_path / "seadrive"
+    shutil.copytree(pkg, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(simulate, "__file__", str(copy / "simulate.py"))
+    k0 = simulate._design_key(tushev, "cascade", True)
+    assert simulate._design_key(tushev, "cascade", True) == k0
+    with open(copy / "plant.py", "a") as f:
+        f.write("\n# an edit\n")
+    assert simulate._design_key(tushev, "cascade", True) != k0

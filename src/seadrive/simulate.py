@@ -1737,8 +1737,20 @@ def _grid_init(design: Design, controller, variable_inertia) -> None:
     _WORKER.update(design=design, controller=controller, variable_inertia=variable_inertia)
 
 
+#: the modules a closed-loop result depends on: a stored grid point computed by other code
+#: (an edited or updated seadrive) is not reused
+_LOOP_MODULES = ("config", "ship", "sea", "disturbances", "kinematics", "targets", "plant", "sensors",
+                 "controllers", "design", "mpc", "nmpc", "simulate", "metrics")
+
+
 def _design_key(design: Design, controller, variable_inertia) -> str:
-    return hashlib.sha256(repr((design, controller, variable_inertia)).encode()).hexdigest()[:16]
+    h = hashlib.sha256(repr((design, controller, variable_inertia)).encode())
+    pkg = Path(__file__).resolve().parent
+    for m in _LOOP_MODULES:
+        f = pkg / f"{m}.py"
+        h.update(m.encode() + (f.read_bytes() if f.exists() else b"?"))
+    h.update(_code_digest([]).encode())  # the numerical libraries' versions
+    return h.hexdigest()[:16]
 
 
 def run_grid(design: Design, folder: Path, *, controller=None, variable_inertia: bool | None = None,
