@@ -26,10 +26,20 @@ when the azimuth inertia ``J_az(el)`` moves the dynamics blocks and the terminal
 written into ``A`` and ``P`` *in place* (``Ax_idx``, ``Px_idx``): no rebuild. The previous
 solution, shifted by one sample, warm-starts OSQP.
 
-A failed solve (iteration limit, infeasible) never stops a simulation: the controller
-applies the previous plan shifted by the samples since it was computed, and after ``N``
-failed samples in a row hands over to a fallback controller (the classical cascade, or the
-saturated LQ law when none is given); :class:`MpcStats` counts every case.
+That sparse QP (:class:`MpcQP`) is the definition. By default it is solved in condensed form
+(:class:`CondensedQP`): the states eliminated per axis, the ``N`` moves (and slacks) left,
+``q``, ``l``, ``u`` and the feedforward written by one product per sample; two OSQP
+iterations instead of four in steady tracking, a smaller KKT system (benchmarks/mpc.py).
+
+The disturbance along the horizon may vary per sample: the observer's estimate plus a
+modelled torque (the friction model at the reference, ``disturbance_model``), which the
+observer also takes as a known input.
+
+A failed solve (infeasible, or stopped early without meeting the constraints) never stops a
+simulation: the controller applies the previous plan shifted by the samples since it was
+computed, and after ``N`` failed samples in a row hands over to a fallback controller (the
+classical cascade, or the saturated LQ law when none is given); an iterate stopped early
+that meets the constraints is applied. :class:`MpcStats` counts every case.
 
 Both axes live in one block-diagonal QP (one OSQP call per sample).
 """
