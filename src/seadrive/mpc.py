@@ -81,7 +81,6 @@ ARCSEC = math.pi / (180.0 * 3600.0)  # rad per arcsec
 
 _SOLVED = {"solved"}
 _INF = 1.0e30  # OSQP_INFTY
-_ANCHOR = np.array([0, 2, 4, 1, 3, 5])  # [angles, rates, accels] of 2 axes -> per-axis rows
 
 
 # --------------------------------------------------------------------------------------
@@ -1381,6 +1380,54 @@ class _ModelCache:
         """Each axis' model and the slice of its states in the observer's state vector."""
         raise NotImplementedError
 
+    def _take_preview(self, preview: Preview | None, who: str) -> None:
+        """Keep the reference ahead (``None``: extrapolate), check that its spacing divides
+        the MPC period, and derive now, not in the loop, the azimuth models of the
+        elevations it will visit. The host has set ``N``, ``dt_mpc`` and what
+        :meth:`_axis` needs."""
+        self.preview = preview
+        self._stride = 0
+        self._tau = self.dt_mpc * np.arange(self.N + 1)
+        self._now = np.zeros(6)
+        if preview is None:
+            return
+        self._stride = int(round(self.dt_mpc / preview.dt))
+        if self._stride < 1 or abs(self._stride * preview.dt - self.dt_mpc) > 1e-9 * self.dt_mpc:
+            raise DesignError(f"{who}: the preview spacing {preview.dt:g} s must divide the MPC period {self.dt_mpc:g} s")
+        el = preview.angle[1]
+        for key in range(self._key(float(el.min())) - 2, self._key(float(el.max())) + 3):
+            self._axis(0, key)
+
+    def window(self, m: Measurement) -> NDArray:
+        """The reference over the horizon at the measurement's time.
+
+        With a preview, its shape ahead is anchored on the measured reference of this
+        sample (``w + (ref_now - w[0])``): the measurement is what the drive must follow
+        now, the preview says how it moves on. Without one, the measured reference is
+        extrapolated at constant acceleration (over a 40 ms horizon of a 0.05-0.2 Hz sea the
+        neglected jerk term is below 0.1 arcsec).
+        """
+        if self.preview is None:
+            return extrapolate(m.ref_angle, m.ref_rate, m.ref_accel, self._tau)
+        w = self.preview.window(m.t, self.N + 1, self._stride)
+        now = self._now  # [angle, rate, accel] per axis
+        now[0::3] = m.ref_angle
+        now[1::3] = m.ref_rate
+        now[2::3] = m.ref_accel
+        return w + (now - w[0])
+
+    def _between_solves(self, m: Measurement) -> NDArray | None:
+        """A drive sample between MPC samples: the held torque (or, while the fallback runs,
+        its torque at the drive rate); ``None`` at an MPC sample. Counts the sample in ``_k``."""
+        k = self._k
+        self._k += 1
+        if k % self.decim == 0:
+            return None
+        if self._in_fallback and self.fallback is not None:
+            self.stats.fallback += 1
+            np.minimum(np.maximum(np.asarray(self.fallback.step(m), float), -self._tlim), self._tlim, out=self._u)
+        return self._u.copy()
+
     def hold_periods(self) -> int:
         """Drive periods over which the torque of the last :meth:`step` holds: to the next
         MPC sample (``decim`` drive periods apart), or 1 while the fallback controller runs
@@ -1509,28 +1556,17 @@ class LinearMPC(_ModelCache, Controller):
         self.model_fn = model_fn
         self.weights = list(weights)
         self.limits = list(limits)
-        self.preview = preview
         self.sigma_d = list(sigma_d)
         self.sigma_y = list(sigma_y)
         self.el_step = el_step
         self.fallback = fallback
         self.timing = timing
         self._cache: dict[tuple[int, int], _AxisData] = {}
-        self._stride = 0
-        if preview is not None:
-            self._stride = int(round(dt_mpc / preview.dt))
-            if self._stride < 1 or abs(self._stride * preview.dt - dt_mpc) > 1e-9 * dt_mpc:
-                raise DesignError(f"mpc: the preview spacing {preview.dt:g} s must divide the MPC period {dt_mpc:g} s")
-        self._tau = dt_mpc * np.arange(N + 1)
-        self._now = np.zeros(6)
+        self._take_preview(preview, "mpc")
         self._el_key0 = self._key(el0)
         axes = [self._axis(0, self._el_key0), self._axis(1, 0)]
         qp_cls = CondensedQP if form == "condensed" else MpcQP
         self.qp = qp_cls(axes, self.weights, self.limits, N, eps=eps, max_iter=max_iter)
-        if preview is not None:  # derive the azimuth models the run will visit now, not in the loop
-            el = preview.angle[1]
-            for key in range(self._key(float(el.min())) - 2, self._key(float(el.max())) + 3):
-                self._axis(0, key)
         self.stats = MpcStats()
         for key in sorted({k for (i, k) in self._cache if i == 0}):  # assemble each model's QP data once
             self._set_axis0(key)
@@ -1590,33 +1626,11 @@ class LinearMPC(_ModelCache, Controller):
         u = uff + qp.torques(z)
         return Plan(u=u.T, z=z, status=status, iters=iters, ok=qp.usable)
 
-    def window(self, m: Measurement) -> NDArray:
-        """The reference over the horizon at the measurement's time.
-
-        With a preview, its shape ahead is anchored on the measured reference of this
-        sample (``w + (ref_now - w[0])``): the measurement is what the drive must follow
-        now, the preview says how it moves on. Without one, the measured reference is
-        extrapolated at constant acceleration (over a 40 ms horizon of a 0.05-0.2 Hz sea the
-        neglected jerk term is below 0.1 arcsec).
-        """
-        if self.preview is None:
-            return extrapolate(m.ref_angle, m.ref_rate, m.ref_accel, self._tau)
-        w = self.preview.window(m.t, self.N + 1, self._stride)
-        now = self._now  # [angle, rate, accel] per axis
-        now[0::3] = m.ref_angle
-        now[1::3] = m.ref_rate
-        now[2::3] = m.ref_accel
-        return w + (now - w[0])
-
     # ------------------------------------------------------------ controller interface
     def step(self, m: Measurement) -> NDArray[np.float64]:
-        if self._k % self.decim != 0:
-            self._k += 1
-            if self._in_fallback and self.fallback is not None:  # it runs at the drive rate
-                self.stats.fallback += 1
-                np.clip(np.asarray(self.fallback.step(m), float), -self._tlim, self._tlim, out=self._u)
-            return self._u.copy()
-        self._k += 1
+        held = self._between_solves(m)
+        if held is not None:
+            return held
         if self.timing:
             t0, c0 = _now(), _cpu()
         key = self._key(float(m.angle[1]))

@@ -58,7 +58,6 @@ from numpy.typing import NDArray
 from .config import Design, DesignError
 from .controllers import Controller, Measurement, register
 from .mpc import (
-    _ANCHOR,
     ARCSEC,
     MpcStats,
     Observer,
@@ -68,7 +67,6 @@ from .mpc import (
     _resolve_fallback,
     design_model_fn,
     design_weights_limits,
-    extrapolate,
     mpc_settings,
 )
 
@@ -184,7 +182,7 @@ class NonlinearMPC(_ModelCache, Controller):
         self.dt = 1.0 / fs
         self.decim = int(round(ratio))
         self.dt_mpc = self.dt * self.decim
-        self.N = N = s.horizon if horizon is None else horizon
+        self.N = s.horizon if horizon is None else horizon
         self.solver_name = s.nmpc_solver if solver is None else solver
         self.qpsol = s.nmpc_qpsol if qpsol is None else qpsol
         self.codegen = s.nmpc_codegen if codegen is None else codegen
@@ -235,15 +233,7 @@ class NonlinearMPC(_ModelCache, Controller):
         # the encoder delay, compensated in the observer as in the linear MPC
         self.delay = delay_samples(max(drives.azimuth.delay_s, drives.elevation.delay_s), self.dt) * self.dt
         self._cache: dict[tuple[int, int], _AxisData] = {}
-        self._stride = 0
-        if preview is not None:
-            self._stride = int(round(self.dt_mpc / preview.dt))
-            if self._stride < 1 or abs(self._stride * preview.dt - self.dt_mpc) > 1e-9 * self.dt_mpc:
-                raise DesignError(f"nmpc: the preview spacing {preview.dt:g} s must divide the MPC period {self.dt_mpc:g} s")
-            el = preview.angle[1]
-            for key in range(self._key(float(el.min())) - 2, self._key(float(el.max())) + 3):
-                self._axis(0, key)
-        self._tau = self.dt_mpc * np.arange(N + 1)
+        self._take_preview(preview, "nmpc")
         if el0 is None:
             el0 = float(preview.angle[1, 0]) if preview is not None else 0.0
         self._el_key0 = self._key(el0)
@@ -518,15 +508,6 @@ class NonlinearMPC(_ModelCache, Controller):
         self._in_fallback = False
         self.last: dict | None = None
 
-    def window(self, m: Measurement) -> NDArray:
-        """The reference over the horizon (see :meth:`seadrive.mpc.LinearMPC.window`)."""
-        if self.preview is None:
-            return extrapolate(m.ref_angle, m.ref_rate, m.ref_accel, self._tau)
-        w = self.preview.window(m.t, self.N + 1, self._stride)
-        now = np.concatenate((m.ref_angle, m.ref_rate, m.ref_accel))[_ANCHOR]
-        now -= w[0]
-        return w + now
-
     def plan(self, w: NDArray, xhat: NDArray, dhat: NDArray, *, shift: bool = True) -> dict:
         """Solve for the state estimate ``xhat`` (SI, in :attr:`plant` ``.state_names`` order:
         ``[az, az_rate, el, el_rate]`` rigid, with the motor angle and rate after each axis'
@@ -553,13 +534,9 @@ class NonlinearMPC(_ModelCache, Controller):
         return {"u": u, "ok": ok, "status": st.get("return_status", ""), "iters": int(st.get("iter_count", -1)), "z": z}
 
     def step(self, m: Measurement) -> NDArray[np.float64]:
-        if self._k % self.decim != 0:
-            self._k += 1
-            if self._in_fallback and self.fallback is not None:
-                self.stats.fallback += 1
-                np.clip(np.asarray(self.fallback.step(m), float), -self._tlim, self._tlim, out=self._u)
-            return self._u.copy()
-        self._k += 1
+        held = self._between_solves(m)
+        if held is not None:
+            return held
         if self.timing:
             t0, c0 = time.perf_counter(), time.process_time()
         key = self._key(float(m.angle[1]))
