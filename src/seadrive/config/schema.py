@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 from .errors import DesignError
 from .fields import folder_name_problem, param
+from .tuning import LqgSection, TuneSection
 
 __all__ = [
     "Design",
@@ -678,6 +679,9 @@ class CascadeAxis:
     notch: Literal["auto", "on", "off"] = param("auto", doc="notch on the two-mass resonance (auto: if two-mass)")
     notch_depth: float = param(0.05, doc="notch depth |N| at its centre (zeta_zero/zeta_pole)", gt=0, lt=1)
     notch_width: float = param(0.7, doc="notch pole damping zeta_pole (width)", gt=0, le=2)
+    notch_frequency_ratio: float = param(
+        1.0, doc="notch centre / the axis' free two-mass resonance (1: on the resonance)", gt=0.2, lt=5
+    )
     observer_bandwidth_hz: float = param(2.0, unit="Hz", doc="target bandwidth of the observer's Q filter", gt=0)
 
 
@@ -734,6 +738,7 @@ class ControllerSection:
     default: str = param("cascade", doc="controller run by default (a name known to make_controller)")
     mpc: MpcSection | None = param(None, doc="model predictive controllers")
     cascade: CascadeSection | None = param(None, doc="cascaded PI/PI/P controllers (loop shaping)")
+    lqg: LqgSection | None = param(None, doc="LQ state feedback with integral action and a Kalman estimator")
 
     def _check(self) -> None:
         if not self.default.strip():
@@ -772,6 +777,7 @@ class Design:
     target: Target | None = param(None, doc="the single target: fixed, star or satellite")
     sea: Sea | None = param(None, doc="irregular sea: wave spectrum, heading, RAOs")
     sweep: Sweep | None = param(None, doc="Monte Carlo campaign: what varies per case")
+    tune: TuneSection | None = param(None, doc="tuning by optimisation over the plant family and an uncertainty set")
     simulation: Simulation = param(factory=Simulation, doc="closed-loop simulation run")
     ins: Ins = param(factory=Ins, doc="attitude sensor (INS) error model")
     design: Meta = param(factory=Meta, doc="name and description")
