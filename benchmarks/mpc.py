@@ -42,7 +42,7 @@ import numpy as np
 
 import seadrive as sd
 from _common import ROOT, entry, quiet_warnings
-from seadrive.config.schema import MpcSection
+from seadrive.config.controllers import MpcSection
 from seadrive.controllers.mpc.common import Preview
 from seadrive.controllers.mpc.linear import make_mpc
 from seadrive.controllers.mpc.qp import MpcQP

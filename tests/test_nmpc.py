@@ -24,7 +24,7 @@ def tushev_mpc0(tushev):
     the problem the comparisons below were written for, whatever the design's own tuning."""
     import dataclasses as dc
 
-    from seadrive.config.schema import MpcSection
+    from seadrive.config.controllers import MpcSection
 
     return dc.replace(tushev, controller=dc.replace(tushev.controller, mpc=MpcSection()))
 

@@ -13,8 +13,9 @@ from ..config.errors import DesignError
 from ..config.fields import folder_name_problem
 from ..config.schema import Design
 from ..io.lock import claimed_with_force
+from ..sim.metrics import goal_verdict
 from ..sim.simulator import Simulator, _code_digest
-from ..units import GOAL_MAX_ARCSEC, GOAL_RMS_ARCSEC, meets_goal
+from ..units import GOAL_MAX_ARCSEC, GOAL_RMS_ARCSEC
 from ..world.targets import grid_point_target
 from .workers import die_with_parent
 
@@ -273,7 +274,7 @@ def _grid_document(design: Design, sim0: Simulator, done: dict, az_list: list[fl
         },
         torque_peak_nm={ax: grid_of(lambda d, ax=ax: d["torque_peak_nm"][ax]) for ax in ("azimuth", "elevation")},
         saturated_fraction={ax: grid_of(lambda d, ax=ax: d["saturated_fraction"][ax]) for ax in ("azimuth", "elevation")},
-        goal_met=grid_of(lambda d: meets_goal(d["pointing_error_arcsec"]["los"])),
+        goal_met=grid_of(lambda d: goal_verdict(design.goal, d["pointing_error_arcsec"])["met"]),
         wall_s=wall_s,
         workers=workers,
         design_name=design.name,
@@ -299,7 +300,8 @@ class GridResult:
     torque_peak_nm, saturated_fraction
         Per axis the peak motor torque (N m) and the saturated share of the samples.
     goal_met
-        Where the ``los`` error meets the goal (:func:`seadrive.units.meets_goal`).
+        Where the errors meet the ``[goal]`` section (:func:`seadrive.sim.metrics.goal_verdict`;
+        by default ``los`` RMS <= 1 and max <= 5 arcsec).
     wall_s, workers
         Wall time of the points computed by this call (s) and the processes used.
     design_name

@@ -178,6 +178,19 @@ def _default_controller(design: Design, controller: str | None) -> str:
     return ctl.default if ctl is not None else "cascade"
 
 
+def _tune_need(design: Design, job: str) -> Need:
+    """Tuning (``tune``, ``tune:lqg``) and the controller comparison that simulates its results
+    (``controllers``): scaled from the measured 70 s of ``seadrive tune`` on tushev2015 (3 starts
+    of at most 300 evaluations) on an unloaded core."""
+    tu = design.tune
+    starts, evals = (tu.starts, tu.max_evaluations) if tu is not None else (3, 300)
+    secs = 70.0 * (starts / 3.0) * (evals / 300.0)
+    if job == "controllers":  # three simulations of the design's run and the margins on the set
+        return _sim_need(design, job, design.simulation.duration_s, "cascade", runs=3.0)
+    return Need(job, 3e8, secs, f"{starts} starts of at most {evals} cost evaluations ([tune] starts, max_evaluations)",
+                "[tune] starts and max_evaluations")
+
+
 def job_needs(design: Design, job: str, *, controller: str | None = None, workers: int | None = None,
               n_cases: int | None = None) -> list[Need]:
     """The estimated needs of one job of ``design``.
@@ -220,6 +233,8 @@ def job_needs(design: Design, job: str, *, controller: str | None = None, worker
                           points_what=f"{_n(p)} grid points on {w:g} processes (--workers)")]
     if job == "sweep":
         return [_sweep_need(design, workers, n_cases)]
+    if job in ("tune", "tune:lqg", "controllers"):
+        return [_tune_need(design, job)]
     raise ValueError(f"job_needs: unknown job {job!r}")  # a programming error
 
 

@@ -46,6 +46,8 @@ __all__ = [
     "error_stats",
     "PointingErrors",
     "pointing_errors",
+    "goal_verdict",
+    "goal_line",
 ]
 
 
@@ -105,7 +107,7 @@ class ErrorStats:
         return {"rms": self.rms, "p95": self.p95, "max": self.max}
 
 
-def error_stats(t: ArrayLike, e: ArrayLike, settle_s: float) -> ErrorStats:
+def error_stats(t: ArrayLike, e: ArrayLike, settle_s: float, keep: ArrayLike | None = None) -> ErrorStats:
     """Statistics of an error series (rad in, arcsec out) over ``t >= settle_s``.
 
     Parameters
@@ -116,6 +118,8 @@ def error_stats(t: ArrayLike, e: ArrayLike, settle_s: float) -> ErrorStats:
         Error samples (rad), signed or not.
     settle_s
         Start of the evaluation window (s); earlier samples are the settling transient.
+    keep
+        Samples that count (e.g. the target within the mount's limits); default all.
 
     Raises
     ------
@@ -123,7 +127,15 @@ def error_stats(t: ArrayLike, e: ArrayLike, settle_s: float) -> ErrorStats:
         When no sample lies in the window, or the error is not finite.
     """
     t = np.asarray(t, float)
-    a = np.abs(np.asarray(e, float))[t >= settle_s - 1e-12] / ARCSEC
+    sel = t >= settle_s - 1e-12
+    if keep is not None:
+        if np.any(sel) and not np.any(sel & np.asarray(keep, bool)):
+            raise DesignError(
+                "the target is below the horizon or outside the [mount] elevation limits / horizon mask for the whole "
+                f"run after settle_s = {settle_s:g} s: expected a time when it is visible"
+            )
+        sel = sel & np.asarray(keep, bool)
+    a = np.abs(np.asarray(e, float))[sel] / ARCSEC
     if a.size == 0:
         raise DesignError(
             f"settle_s = {settle_s:g} s: expected a settling window shorter than the run ({t[-1]:g} s)"
@@ -161,6 +173,7 @@ def pointing_errors(
     target_el: ArrayLike | None = None,
     euler: ArrayLike | None = None,
     mount=None,
+    keep: ArrayLike | None = None,
 ) -> PointingErrors:
     """All four pointing errors of a run and their statistics after ``settle_s``.
 
@@ -177,6 +190,8 @@ def pointing_errors(
         Start of the evaluation window (s).
     target_az, target_el, euler, mount
         See :func:`total_los_error`.
+    keep
+        Samples that count in the statistics (default all; see :func:`error_stats`).
     """
     series = {
         "los": los_error(ref_az, ref_el, az, el),
@@ -187,5 +202,54 @@ def pointing_errors(
     if target_az is not None and target_el is not None and euler is not None:
         series["total_los"] = total_los_error(target_az, target_el, az, el, euler, mount)
     series = {k: v for k, v in series.items() if v is not None}
-    stats = {k: error_stats(t, v, settle_s) for k, v in series.items()}
+    stats = {k: error_stats(t, v, settle_s, keep) for k, v in series.items()}
     return PointingErrors(settle_s=float(settle_s), series=series, stats=stats)
+
+
+#: ``[goal]`` keys -> (error, statistic)
+GOAL_KEYS = {"los_rms_arcsec": ("los", "rms"), "los_max_arcsec": ("los", "max"),
+             "total_rms_arcsec": ("total_los", "rms"), "total_max_arcsec": ("total_los", "max")}
+
+
+def goal_verdict(goal, pe: dict) -> dict:
+    """The ``simulate.json`` entry ``goal``: per ``[goal]`` key ``{limit, measured, met}``
+    (``limit`` ``None``: not judged, ``met`` ``None``), ``met`` over the judged ones and
+    ``judges``, the errors judged (``los``: the drive following its reference; ``total_los``: the
+    telescope on the target, on the sky).
+
+    Parameters
+    ----------
+    goal
+        The ``[goal]`` section.
+    pe
+        ``pointing_error_arcsec`` of a run (arcsec).
+    """
+    out: dict = {}
+    judged = []
+    for key, (err, stat) in GOAL_KEYS.items():
+        lim = getattr(goal, key)
+        meas = pe.get(err, {}).get(stat)
+        if lim is None or meas is None:
+            out[key] = {"limit": lim, "measured": meas, "met": None}
+            continue
+        ok = bool(meas <= lim)
+        out[key] = {"limit": lim, "measured": meas, "met": ok}
+        judged.append((err, ok))
+    out["judges"] = sorted({e for e, _ in judged}, key=["los", "total_los"].index)
+    out["met"] = all(ok for _e, ok in judged)
+    return out
+
+
+def goal_line(verdict: dict) -> str:
+    """One line: the verdict, naming which error it judges."""
+    names = {"los": "drive los (reference vs axes)", "total_los": "on-sky total_los (target vs axes)"}
+    parts = []
+    for err in verdict["judges"]:
+        lim = [f"{k.split('_')[-2].replace('rms', 'RMS')} <= {v['limit']:g}" for k, v in verdict.items()
+               if isinstance(v, dict) and v.get("limit") is not None and GOAL_KEYS[k][0] == err]
+        ok = all(v["met"] for k, v in verdict.items() if isinstance(v, dict) and v.get("met") is not None
+                 and GOAL_KEYS[k][0] == err)
+        parts.append(f"{names[err]} {' and '.join(lim)} arcsec: {'MET' if ok else 'NOT met'}")
+    if not parts:
+        return "goal: none set ([goal] limits all empty)"
+    return "goal " + "; ".join(parts) + f" -> {'MET' if verdict['met'] else 'NOT met'}"

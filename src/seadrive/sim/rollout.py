@@ -208,6 +208,7 @@ def rollout_python(
     *,
     hold: bool = True,
     lib: ctypes.CDLL | None = None,
+    outer=None,
 ) -> Rollout:
     """Closed loop with a Python :class:`~seadrive.controllers.base.Controller` (e.g. MPC).
 
@@ -224,6 +225,11 @@ def rollout_python(
     plant is advanced again from that sample: the result is the sample-by-sample one
     either way (``info`` counts plant calls and broken promises). ``hold=False``: one
     plant-period call in the VM per sample (the reference path).
+
+    ``outer`` (optional, e.g. :class:`seadrive.sim.tracking.PythonTracker`) is called as
+    ``outer(k, angles)`` once per sample, in order, with the axes' true (unquantised) angles at
+    ``t_k``, before the controller's measurement of that sample is built from ``y_ext[k]``
+    (which it may change).
     """
     w = np.asarray(w, float)
     y_ext = np.asarray(y_ext, float)
@@ -232,7 +238,7 @@ def rollout_python(
         raise DesignError(f"exogenous w: expected shape {(n + 1, spec_plant.n_w)}, got {w.shape}")
     x = np.asarray(x0, float).reshape(-1).copy()
     controller.reset()
-    loop = _PythonLoop(spec_plant, controller, w, y_ext, t0)
+    loop = _PythonLoop(spec_plant, controller, w, y_ext, t0, outer)
     return loop.held(x, lib) if hold else loop.per_sample(x)
 
 
@@ -257,8 +263,9 @@ class _PythonLoop:
     and commanded torques."""
 
     def __init__(self, spec_plant: LoopSpec, controller, w: NDArray[np.float64], y_ext: NDArray[np.float64],
-                 t0: float) -> None:
+                 t0: float, outer=None) -> None:
         self.spec, self.controller, self.w, self.y_ext, self.t0 = spec_plant, controller, w, y_ext, t0
+        self.outer = outer  # called as outer(k, true angles) before the measurement of sample k
         self.n = n = y_ext.shape[0]
         self.q = spec_plant.encoder_step
         self.lim = np.asarray(spec_plant.torque_limit, float)
@@ -286,6 +293,8 @@ class _PythonLoop:
                 fifo.append(r)
             else:
                 seen = r
+            if self.outer is not None:
+                self.outer(k, np.asarray(spec_plant.encoder(x), float).reshape(-1))
             uc = np.asarray(controller.step(_measurement(y_ext, k, t0 + k * dt, seen)), float).reshape(-1)
             u = np.clip(uc, -lim, lim)
             UC[k] = uc
@@ -322,6 +331,8 @@ class _PythonLoop:
                 r[:, ideal] = a[:, ideal]
 
         def step(k: int) -> NDArray[np.float64]:
+            if self.outer is not None:
+                self.outer(k, A[k])
             uc = np.asarray(controller.step(_measurement(y_ext, k, t0 + k * dt, R[max(k - m, 0)].copy())), float).reshape(-1)
             UC[k] = uc
             np.minimum(np.maximum(uc, lo), hi, out=U[k])  # = np.clip(uc, -lim, lim)

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from ...config.schema import CascadeAxis, Design, TuneSection
+from ...config.controllers import CascadeAxis
+from ...config.schema import Design, TuneSection
 from ...controllers.cascade.loops import AxisGains, _ss_response, _stable
 from ...controllers.cascade.synthesis import _gains, _inertia, _resonance, cascade_spec
 from .evaluate import AxisEvaluation, cascade_paths, evaluate_axis
@@ -83,7 +84,7 @@ def with_cascade_axis(design: Design, axis: str, values: dict[str, float]) -> De
     ctl = design.controller
     new_spec = replace(spec, **{axis: axis_section(design, axis, values)})
     if ctl is None:
-        from ...config.schema import ControllerSection
+        from ...config.controllers import ControllerSection
 
         return replace(design, controller=ControllerSection(cascade=new_spec))
     return replace(design, controller=replace(ctl, cascade=new_spec))

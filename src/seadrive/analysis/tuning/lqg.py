@@ -11,7 +11,8 @@ from dataclasses import replace
 import numpy as np
 
 from ...config.errors import DesignError
-from ...config.schema import Design, LqgSection, TuneSection
+from ...config.schema import Design
+from ...config.tuning import LqgSection, TuneSection
 from ...controllers.lqg.synthesis import AxisLqg, lqg_spec, synthesize_lqg_axis
 from ...controllers.margins import nyquist_unstable_poles
 from .evaluate import AxisEvaluation, evaluate_axis, lqg_paths
@@ -47,7 +48,7 @@ def lqg_start(design: Design) -> dict[str, float]:
 
 def with_lqg(design: Design, values: dict[str, float]) -> Design:
     """The design with ``[controller.lqg]`` set to ``values``."""
-    from ...config.schema import ControllerSection
+    from ...config.controllers import ControllerSection
 
     sp = replace(lqg_spec(design), **{k: float(v) for k, v in values.items()})
     ctl = design.controller if design.controller is not None else ControllerSection()

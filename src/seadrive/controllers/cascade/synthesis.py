@@ -68,8 +68,9 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
+from ...config.controllers import CascadeAxis, CascadeSection
 from ...config.errors import DesignError
-from ...config.schema import CascadeAxis, CascadeSection, Design
+from ...config.schema import Design
 from ...units import ARCSEC, AXES
 from .loops import (
     AxisGains,

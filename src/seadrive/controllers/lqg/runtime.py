@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from ...config.errors import DesignError
 from ...config.schema import Design
-from ...loads.friction import friction_feedforward_sx
+from ...loads.friction import friction_feedforward
 from ...units import AXES
 from ..base import N_Y, Y_LAYOUT, SymbolicController
 from .synthesis import AxisLqg, LqgDesign
@@ -166,7 +166,7 @@ class LqgController(SymbolicController):
             if cs.friction_feedforward:
                 lo = getattr(self.design.loads, AXES[k])
                 band = cs.friction_ff_band_deg_s if self.spec.friction_ff_band_deg_s is None else self.spec.friction_ff_band_deg_s
-                tau_dm = tau_dm + friction_feedforward_sx(lo, r, rd, math.radians(band), cs.friction_ff_scale) \
+                tau_dm = tau_dm + friction_feedforward(lo, r, rd, math.radians(band), cs.friction_ff_scale, xp=ca) \
                     - cs.friction_ff_scale * lo.viscous_nm_s_rad * rd
             t_un = u_ff + u_fb + tau_dm
             tmax = self.torque_max[k]

@@ -48,7 +48,8 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from ...config.errors import DesignError
-from ...config.schema import Design, LqgSection
+from ...config.schema import Design
+from ...config.tuning import LqgSection
 from ...units import ARCSEC, AXES
 from ..margins import LoopRobustness, robustness
 

@@ -12,8 +12,9 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from ...config.controllers import MpcSection
 from ...config.errors import DesignError
-from ...config.schema import Design, MpcSection
+from ...config.schema import Design
 from ...units import ARCSEC
 
 __all__ = [
