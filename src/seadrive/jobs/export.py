@@ -52,13 +52,15 @@ def _refuse(design: Design, name: str) -> None:
         how = "its NLP code generation is off ([controller.mpc] nmpc_codegen = false)" if cg is False else (
             "its NLP is solved by CasADi's solvers at every sample (no dependency-free C of the solver)")
         raise DesignError(f"{design.source}: controller 'nmpc' cannot be exported: {how}; export the cascade "
-                          "with --controller cascade")
-    if name == "mpc":
-        raise DesignError(f"{design.source}: controller 'mpc' cannot be exported yet: the C of the OSQP MPC "
-                          "(generated solver, observer, window, update) is not implemented; export the cascade "
-                          "with --controller cascade")
+                          "with --controller cascade or the linear MPC with --controller mpc")
+    if name == "mpc":  # --- the linear MPC (controllers/export/mpc.py) ---
+        mpc = getattr(getattr(design, "controller", None), "mpc", None)
+        if getattr(mpc, "qp_form", "condensed") != "condensed":
+            raise DesignError(f"{design.source}: controller 'mpc' is exported in condensed form only: set "
+                              "[controller.mpc] qp_form = \"condensed\"")
+        return
     raise DesignError(f"{design.source}: controller {name!r} cannot be exported: expected cascade, "
-                      "cascade_constant or cascade_scheduled")
+                      "cascade_constant, cascade_scheduled or mpc")
 
 
 def check_target(folder: Path, force: bool) -> None:
@@ -96,6 +98,55 @@ def _swap_in(tmp: Path, folder: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _record(design: Design, ctl, duration_s: float | None):
+    """One closed-loop run of ``design`` with ``ctl`` (``duration_s`` long, default the design's):
+    ``(result, Y, U, note)``, the controller's inputs and torques at every drive sample."""
+    from ..controllers.export import replay
+    from ..sim.simulator import Simulator
+    from ..world.targets import _single_target
+
+    run_design = design
+    if duration_s is not None:  # a shorter record: the statistics' settling window shrinks with it
+        sim_sec = design.simulation
+        run_design = dataclasses.replace(design, simulation=dataclasses.replace(
+            sim_sec, duration_s=float(duration_s), settle_s=min(sim_sec.settle_s, 0.5 * float(duration_s))))
+    sim = Simulator(run_design, ctl)
+    target, label = _single_target(run_design)
+    sc = sim.scenario(target, label=label)
+    res = sim.run(scenario=sc)
+    Y = replay.controller_inputs(np.column_stack([res.az, res.el]), sim.spec.encoder_step, sim.spec.delay_samples,
+                                 sc.y_ext)
+    U = np.ascontiguousarray(res.torque_cmd.T)
+    los = res.errors.stats["los"]
+    note = (f"run: seadrive simulate {Path(design.source).name} (the single run: target {label}, "
+            f"{res.t.size * sim.spec.dt:g} s at {1 / sim.spec.dt:g} Hz, seed {design.simulation.seed}, "
+            f"{sim.substeps} RK4 sub-steps); los RMS {los.rms:.6g} arcsec, max {los.max:.6g} arcsec")
+    return res, Y, U, note
+
+
+def _write_folder(files: dict[str, bytes], folder: Path) -> None:
+    """Write ``files`` (relative name -> bytes, nested folders allowed) into a temporary sibling
+    of ``folder`` and rename it to ``folder`` (:func:`_swap_in`)."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
+    try:
+        mode = 0o777 & ~_umask()
+        os.chmod(tmp, mode)
+        for fname in sorted(files):
+            path = tmp / fname
+            if not path.parent.exists():
+                path.parent.mkdir(parents=True)
+                os.chmod(path.parent, mode)
+            with open(path, "wb") as fh:
+                fh.write(files[fname])
+                fh.flush()
+                os.fsync(fh.fileno())
+        _swap_in(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
 def job_export(design: Design, folder: Path, *, controller: str | None = None, duration_s: float | None = None,
                force: bool = False, quiet: bool = False, check_c: bool = True) -> dict[str, Any]:
     """Export ``design``'s controller into ``folder`` (atomically, see the module docstring).
@@ -108,7 +159,7 @@ def job_export(design: Design, folder: Path, *, controller: str | None = None, d
         The export folder (created; its parent must be writable).
     controller
         ``cascade`` (default: ``[controller] default``), ``cascade_constant``,
-        ``cascade_scheduled``; ``mpc`` and ``nmpc`` are refused with the reason.
+        ``cascade_scheduled``, ``mpc`` (the linear OSQP MPC); ``nmpc`` is refused with the reason.
     duration_s
         Length of the recorded run (s), default ``[simulation] duration_s``.
     force
@@ -129,9 +180,8 @@ def job_export(design: Design, folder: Path, *, controller: str | None = None, d
         A controller that cannot be exported, a bad ``duration_s``, an existing folder, or an
         export that could not be proven (the C does not build or does not replay the record).
     """
-    from ..controllers.export import FILES, export_files, replay
-    from ..sim.simulator import Simulator, cached_controller
-    from ..world.targets import _single_target
+    from ..controllers.export import export_files
+    from ..sim.simulator import cached_controller
 
     name = _resolve_name(design, controller)
     _refuse(design, name)
@@ -142,48 +192,22 @@ def job_export(design: Design, folder: Path, *, controller: str | None = None, d
     check_target(folder, force)
     t0 = time.perf_counter()
     ctl = cached_controller(design, name)
-    run_design = design
-    if duration_s is not None:  # a shorter record: the statistics' settling window shrinks with it
-        sim_sec = design.simulation
-        run_design = dataclasses.replace(design, simulation=dataclasses.replace(
-            sim_sec, duration_s=float(duration_s), settle_s=min(sim_sec.settle_s, 0.5 * float(duration_s))))
-    sim = Simulator(run_design, ctl)
-    target, label = _single_target(run_design)
-    sc = sim.scenario(target, label=label)
-    res = sim.run(scenario=sc)
-    Y = replay.controller_inputs(np.column_stack([res.az, res.el]), sim.spec.encoder_step, sim.spec.delay_samples,
-                                 sc.y_ext)
-    U = np.ascontiguousarray(res.torque_cmd.T)
-    los = res.errors.stats["los"]
-    note = (f"run: seadrive simulate {Path(design.source).name} (the single run: target {label}, "
-            f"{res.t.size * sim.spec.dt:g} s at {1 / sim.spec.dt:g} Hz, seed {design.simulation.seed}, "
-            f"{sim.substeps} RK4 sub-steps); los RMS {los.rms:.6g} arcsec, max {los.max:.6g} arcsec")
+    res, Y, U, note = _record(design, ctl, duration_s)
     try:
-        files, ver = export_files(ctl, res.t, Y, U, run_note=note, check_c=check_c)
+        files, ver = export_files(ctl, res.t, Y, U, run_note=note, check_c=check_c, design=design)
     except ValueError as exc:
         raise DesignError(f"{design.source}: {exc}") from None
     except RuntimeError as exc:  # the C does not build or replay, a reduction is not exact: nothing is written
         raise DesignError(f"{design.source}: the export could not be proven, nothing written: {exc}") from None
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=folder.parent))
-    try:
-        os.chmod(tmp, 0o777 & ~_umask())
-        for fname in FILES:
-            with open(tmp / fname, "wb") as fh:
-                fh.write(files[fname])
-                fh.flush()
-                os.fsync(fh.fileno())
-        _swap_in(tmp, folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    _write_folder(files, folder)
     wall = time.perf_counter() - t0
     if not quiet:
-        print(f"exported {ctl.name} of {design.name} to {folder} ({len(FILES)} files, {wall:.1f} s)")
+        los = res.errors.stats["los"]
+        print(f"exported {ctl.name} of {design.name} to {folder} ({len(files)} files, {wall:.1f} s)")
         print(f"  record: {res.t.size} samples; los RMS {los.rms:.4g} arcsec, max {los.max:.4g} arcsec")
         for k, v in ver.items():
             print(f"  {k}: {v}")
-    return {"folder": folder, "files": [folder / f for f in FILES], "verification": ver, "controller": ctl,
+    return {"folder": folder, "files": [folder / f for f in sorted(files)], "verification": ver, "controller": ctl,
             "result": res}
 
 
@@ -221,8 +245,8 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="load and check the design and the output folder, then stop without computing")
     p.add_argument("--controller", metavar="NAME", default=None,
-                   help="cascade, cascade_constant or cascade_scheduled (default: [controller] default); mpc and "
-                        "nmpc are refused with the reason")
+                   help="cascade, cascade_constant, cascade_scheduled or mpc (default: [controller] default); "
+                        "nmpc is refused with the reason")
     p.add_argument("--duration", metavar="S", type=float, default=None,
                    help="length of the recorded closed-loop run in s (default: [simulation] duration_s)")
     p.set_defaults(func=cmd_export)

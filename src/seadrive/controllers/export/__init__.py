@@ -48,15 +48,17 @@ def exportable(ctl) -> str | None:
     name = getattr(ctl, "name", type(ctl).__name__)
     if name == "nmpc":
         return ("the nonlinear MPC solves an NLP with CasADi's solvers at every sample: no dependency-free C "
-                "of it exists here (export the cascade with --controller cascade)")
-    if name == "mpc":
-        return ("the OSQP MPC's C export (generated solver, observer, window and update in C) is not "
-                "implemented yet: export the cascade with --controller cascade")
-    return f"controller {name!r} is not a cascade: only the cascade controllers can be exported"
+                "of it exists here (export the cascade with --controller cascade, or the linear MPC with "
+                "--controller mpc)")
+    if name == "mpc":  # --- linear MPC export (controllers/export/mpc.py) ---
+        if getattr(ctl, "form", None) != "condensed":
+            return "the linear MPC is exported in condensed form only ([controller.mpc] qp_form = \"condensed\")"
+        return None
+    return f"controller {name!r} cannot be exported: expected a cascade or the linear MPC"
 
 
 def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray[np.float64], *,
-                 run_note: str, check_c: bool = True) -> tuple[dict[str, bytes], dict[str, Any]]:
+                 run_note: str, check_c: bool = True, design=None) -> tuple[dict[str, bytes], dict[str, Any]]:
     """The contents of an export folder (file name -> bytes) and what was verified.
 
     Parameters
@@ -68,6 +70,8 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
         inputs ``(n, 11)`` and its torque commands ``(n, 2)`` (N m).
     run_note
         One line saying which run (design, target, duration, seed), for the replay header.
+    design
+        The design (needed for the linear MPC, which does not keep it).
     check_c
         Build the C with its Makefile in a private temporary folder and run the replay
         (:func:`verify`); its result goes into ``controller.json`` and ``EXPORT.md``. Without a
@@ -87,6 +91,12 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     why = exportable(ctl)
     if why is not None:
         raise ValueError(why)
+    if getattr(ctl, "name", None) == "mpc":  # --- linear MPC export ---
+        from .mpc import export_files_mpc
+
+        if design is None:
+            raise ValueError("the linear MPC's export needs its design (export_files(..., design=...))")
+        return export_files_mpc(ctl, design, t, Y, U, run_note=run_note, check_c=check_c)
     fn = ctl.symbolic()
     err = replay.check_symbolic(fn, ctl.x0(), Y, U)
     if err > REPLAY_TOLERANCE_NM:
@@ -172,9 +182,13 @@ def verify(files: dict[str, bytes], *, timeout_s: float = 600.0) -> dict[str, An
     if shutil.which("make") is None:
         raise RuntimeError("no 'make' on PATH")
     with cgen.private_dir() as folder:
-        for n in ("controller.h", "controller.c", "replay.c", "Makefile", "replay.csv"):
-            with open(os.path.join(folder, n), "wb") as fh:
-                fh.write(files[n])
+        for n, data in files.items():  # the sources, Makefile and record (nested folders: an MPC's osqp/)
+            if n.endswith((".mat", ".md", ".json")):
+                continue
+            path = os.path.join(folder, n)
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            with open(path, "wb") as fh:
+                fh.write(data)
         r = subprocess.run(["make", "-s", f"CC={cc}", "all"], cwd=folder, capture_output=True, text=True,
                            check=False, timeout=timeout_s)
         if r.returncode != 0:

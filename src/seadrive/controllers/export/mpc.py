@@ -1,0 +1,161 @@
+"""The export of the linear OSQP MPC: C99 with OSQP's own embedded solver, tables, ``.mat``.
+
+:func:`export_files_mpc` is :func:`seadrive.controllers.export.export_files` for a
+:class:`~seadrive.controllers.mpc.linear.LinearMPC`: the C (:mod:`.mpcgen`, :mod:`.mpcqp`),
+the record of one closed-loop run, its replay through the C at export, ``controller.mat``
+with the QP data per elevation bucket, ``schedule.csv``, ``controller.json`` and ``EXPORT.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import cgen, mat, replay
+from .mpcgen import (
+    MpcShape,
+    _table_values,
+    mpc_controller_c,
+    mpc_controller_h,
+    mpc_makefile,
+    mpc_tables_c,
+    mpc_tables_h,
+)
+from .mpcqp import osqp_sources, osqp_workspace, qp_tables
+
+__all__ = ["mpc_replay_tolerance_nm", "export_files_mpc", "MPC_C_SOURCES", "schedule_keys"]
+
+#: seadrive's own C files of an MPC export (OSQP's are listed in ``controller.json``).
+MPC_C_SOURCES = ("controller.c", "mpc_tables.c", "qp_workspace.c")
+#: include folders of an MPC export (relative to it).
+MPC_INCLUDE_DIRS = (".", "osqp", "osqp/inc/public", "osqp/inc/private")
+
+
+def mpc_replay_tolerance_nm(ctl) -> float:
+    """The replay's tolerance (N m): OSQP's absolute termination tolerance on the scaled QP
+    (``eps_abs``: the primal and dual residuals of a solve stopped by it) times the largest
+    torque scale (a scaled move of 1 is ``torque_nm`` N m). Two runs of the same solver that
+    differ in the last bits of their data may stop one iteration apart; their moves then differ
+    by up to about this."""
+    return float(ctl.qp.settings["eps_abs"]) * float(np.max(ctl.qp.su))
+
+
+def schedule_keys(ctl, design) -> range:
+    """The azimuth's elevation buckets the C tabulates: ``[elevation_min_deg, elevation_max_deg]``
+    of ``[mount]`` (default 0 to 90 deg), one bucket of margin each side; outside them the C
+    holds the nearest bucket."""
+    mount = design.mount
+    lo = 0.0 if mount.elevation_min_deg is None else mount.elevation_min_deg
+    hi = 90.0 if mount.elevation_max_deg is None else mount.elevation_max_deg
+    return range(ctl._key(math.radians(lo)) - 1, ctl._key(math.radians(hi)) + 2)
+
+
+def _sources(ctl, design) -> tuple[dict[str, bytes], MpcShape, Any]:
+    """The C files (name -> bytes) of ``ctl``, its shape and its tables."""
+    fallback = ctl.fallback
+    ks = None
+    if fallback is not None:
+        ks = cgen.kernel_source(fallback.symbolic(), prefix="sdc_")
+    tables = qp_tables(ctl, schedule_keys(ctl, design))
+    ctl.reset()  # OSQP's solver as a run starts: set up on the first bucket's matrices
+    if ctl._el_key0 < tables.keys[0] or ctl._el_key0 > tables.keys[-1]:
+        raise RuntimeError(f"mpc export: the first bucket {ctl._el_key0} lies outside the tabulated ones")
+    wh, wc = osqp_workspace(ctl.qp.solver)
+    sh = MpcShape(ctl, tables, ks)
+    vals = _table_values(ctl, design, tables, None if fallback is None else fallback.x0())
+    import casadi as ca
+    import osqp
+
+    versions = f"OSQP {osqp.__version__}" + (f", CasADi {ca.__version__}" if ks is not None else "")
+    title = f"linear MPC (OSQP, N = {sh.N}, {1 / (sh.dt * sh.decim):g} Hz)"
+    name = design.name
+    files = {
+        "controller.h": mpc_controller_h(sh, design_name=name, title=title).encode(),
+        "controller.c": mpc_controller_c(sh, design_name=name, versions=versions).encode(),
+        "mpc_tables.h": mpc_tables_h(vals).encode(),
+        "mpc_tables.c": mpc_tables_c(vals, design_name=name).encode(),
+        "qp_workspace.h": wh.encode(),
+        "qp_workspace.c": wc.encode(),
+        "Makefile": mpc_makefile().encode(),
+        "replay.c": cgen.replay_c().encode(),
+        **osqp_sources(),
+    }
+    return files, sh, tables
+
+
+def export_files_mpc(ctl, design, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray[np.float64], *,
+                     run_note: str, check_c: bool = True) -> tuple[dict[str, bytes], dict[str, Any]]:
+    """The contents of an MPC export folder (relative file name -> bytes) and what was verified.
+
+    Parameters
+    ----------
+    ctl
+        A :class:`~seadrive.controllers.mpc.linear.LinearMPC` (condensed form).
+    design
+        Its design.
+    t, Y, U
+        One closed-loop run of the simulator with ``ctl``: sample times (s), the controller's
+        inputs ``(n, 11)`` and its torque commands ``(n, 2)`` (N m).
+    run_note
+        One line saying which run, for the replay header.
+    check_c
+        Build with the Makefile in a private temporary folder and run the replay.
+
+    Raises
+    ------
+    ValueError
+        ``ctl`` is not an exportable MPC.
+    RuntimeError
+        The C does not build or does not replay the run within the tolerance.
+    """
+    import osqp
+
+    from . import verify
+
+    files, sh, tables = _sources(ctl, design)
+    tol = mpc_replay_tolerance_nm(ctl)
+    files["replay.csv"] = replay.replay_csv(
+        t, Y, U, tolerance_nm=tol,
+        header=[f"seadrive export of {design.name}: linear MPC, back-to-back record", run_note,
+                "inputs: what the simulator's controller saw at each drive sample; torque_*_nm: the torque commands "
+                "it returned (N m)",
+                f"tolerance_nm: the solver's tolerance, OSQP eps_abs = {sh.eps_abs:g} on the scaled QP times the "
+                f"torque scale {max(sh.su):g} N m (a scaled move of 1): solves of data that differ in the last bits "
+                "(libm vs numpy's exp/tanh, summation order) may stop an iteration apart"],
+    ).encode()
+    verification: dict[str, Any] = {}
+    if check_c:
+        try:
+            res = verify(files)
+        except RuntimeError as exc:
+            if "no C compiler" not in str(exc) and "no 'make'" not in str(exc):
+                raise
+            verification["c_replay"] = f"not verified: {exc}"
+        else:
+            if not res["passed"]:
+                raise RuntimeError(f"the exported C does not reproduce the run: {res['line']} (tolerance {tol:g} N m)")
+            verification["c_build"] = f"make with {' '.join(cgen.STRICT_CFLAGS)} (OSQP's sources: -std=c99 -O2): ok"
+            verification["c_replay"] = res["line"]
+            verification["c_replay_max_abs_error_nm"] = res["max_abs_error_nm"]
+            verification["c_mean_step_ns"] = res["mean_step_ns"]
+    osqp_files = sorted(n for n in files if n.startswith("osqp/"))
+    extra = {"osqp_version": osqp.__version__, "verification": verification,
+             "replay": {"samples": int(t.size), "run": run_note, "tolerance_nm": tol},
+             "c_sources": [*MPC_C_SOURCES, *(n for n in osqp_files if n.endswith(".c"))],
+             "c_include_dirs": list(MPC_INCLUDE_DIRS)}
+    from .mpcdoc import mpc_document, mpc_markdown, mpc_mat, mpc_schedule_csv
+
+    doc = mpc_document(ctl, design, sh, tables, extra)
+    files["controller.mat"] = mat.mat_bytes(mpc_mat(ctl, design, sh, tables))
+    files["schedule.csv"] = mpc_schedule_csv(ctl, tables).encode()
+    files["EXPORT.md"] = mpc_markdown(ctl, design, sh, doc).encode()
+    doc["files"] = sorted([*files, "controller.json"])
+    import json
+
+    from ...io.outputs import to_jsonable
+
+    files["controller.json"] = (json.dumps(to_jsonable(doc), indent=1, allow_nan=False) + "\n").encode()
+    return files, verification
