@@ -609,6 +609,7 @@ def compile_private(sources: dict[str, str], *, shared: bool, output: str, cflag
     folder = Path(tmp.name)
     os.chmod(folder, 0o700)
     for name, text in sources.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)  # an MPC export's osqp/ folders
         (folder / name).write_text(text)
     cs = [str(folder / n) for n in sources if n.endswith(".c")]
     out = folder / output

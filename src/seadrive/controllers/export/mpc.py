@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import cgen, mat, replay
+from . import cgen, mat
 from .mpcgen import (
     MpcShape,
     _table_values,
@@ -25,6 +25,7 @@ from .mpcgen import (
     mpc_tables_h,
 )
 from .mpcqp import osqp_sources, osqp_workspace, qp_tables
+from .mpcreplay import mpc_replay_c, mpc_replay_csv, record_states
 
 __all__ = ["mpc_replay_tolerance_nm", "export_files_mpc", "MPC_C_SOURCES", "schedule_keys"]
 
@@ -80,7 +81,7 @@ def _sources(ctl, design) -> tuple[dict[str, bytes], MpcShape, Any]:
         "qp_workspace.h": wh.encode(),
         "qp_workspace.c": wc.encode(),
         "Makefile": mpc_makefile().encode(),
-        "replay.c": cgen.replay_c().encode(),
+        "replay.c": mpc_replay_c().encode(),
         **osqp_sources(),
     }
     return files, sh, tables
@@ -117,11 +118,16 @@ def export_files_mpc(ctl, design, t: NDArray[np.float64], Y: NDArray[np.float64]
 
     files, sh, tables = _sources(ctl, design)
     tol = mpc_replay_tolerance_nm(ctl)
-    files["replay.csv"] = replay.replay_csv(
-        t, Y, U, tolerance_nm=tol,
+    S = record_states(ctl, t, Y, U)  # the state after each sample; checks the record bit for bit
+    files["replay.csv"] = mpc_replay_csv(
+        t, Y, U, S, tolerance_nm=tol,
         header=[f"seadrive export of {design.name}: linear MPC, back-to-back record", run_note,
                 "inputs: what the simulator's controller saw at each drive sample; torque_*_nm: the torque commands "
-                "it returned (N m)",
+                "it returned (N m); z_*, f_prev_*: its state after the sample (observer, friction torque of the "
+                "last MPC sample), reproduced bit for bit by stepping the controller over the record",
+                "replay: the C's state is set to the record's before every MPC sample (open loop the MPC has a "
+                "growing mode, about tenfold per second: a free run tests only bit-identity); ./replay --free runs "
+                "it free",
                 f"tolerance_nm: the solver's tolerance, OSQP eps_abs = {sh.eps_abs:g} on the scaled QP times the "
                 f"torque scale {max(sh.su):g} N m (a scaled move of 1): solves of data that differ in the last bits "
                 "(libm vs numpy's exp/tanh, summation order) may stop an iteration apart"],

@@ -79,7 +79,7 @@ def mpc_controller_h(sh: MpcShape, *, design_name: str, title: str) -> str:
     int ciw[{max(fb.sz_iw, 1)}];
     double cw[{max(fb.sz_w, 1)}];
 """ if fb is not None else "")
-    N, na = sh.N, sh.na
+    N = sh.N
     return f"""/* controller.h: the {title} of design "{design_name}", both axes, exported by seadrive.
  *
  * C99 (libm) plus OSQP's embedded solver (osqp/, Apache-2.0, built by the Makefile), no heap,
@@ -113,6 +113,8 @@ extern "C" {{
 #define SEADRIVE_CTL_DECIMATION {sh.decim}
 /** Horizon (MPC samples). */
 #define SEADRIVE_CTL_HORIZON {N}
+/** Observer states (seadrive_ctl_t.z). */
+#define SEADRIVE_CTL_N_OBSERVER {sh.nz}
 /** Torque limits applied inside the controller (N m). */
 #define SEADRIVE_CTL_TORQUE_MAX_AZ_NM {sh.tlim[0]!r}
 #define SEADRIVE_CTL_TORQUE_MAX_EL_NM {sh.tlim[1]!r}
@@ -134,7 +136,32 @@ typedef struct {{
     double torque_el_nm;
 }} seadrive_ctl_out_t;
 
-/** Controller state, owned by the caller; set by seadrive_ctl_init only. */
+""" + _h_state(sh, cascade) + """/** Reset to the initial state (before the first sample). */
+void seadrive_ctl_init(seadrive_ctl_t *s);
+
+/** Back-to-back tests only: set the observer state z (SEADRIVE_CTL_N_OBSERVER values, layout of
+ *  seadrive_ctl_t.z), the friction torque of the last MPC sample and the held torque (N m) to a
+ *  record's. Run open loop on recorded inputs, the MPC (observer and feedback) has a growing mode
+ *  (a last-bit difference grows about tenfold per second): replay.c anchors it before each MPC
+ *  sample, so that each step is compared from the record's state. Not needed in a drive. */
+void seadrive_ctl_anchor(seadrive_ctl_t *s, const double *z, const double *f_prev, const double *u);
+
+/** One sample: the measurements in, the torque commands out. Returns 0, or OSQP's error code
+ *  when a bucket update fails (the torque is then the held one). */
+int seadrive_ctl_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, seadrive_ctl_out_t *out);
+
+#ifdef __cplusplus
+} /* extern "C" */
+#endif
+
+#endif /* SEADRIVE_CTL_H */
+"""
+
+
+def _h_state(sh: MpcShape, cascade: str) -> str:
+    """The state struct of ``controller.h``."""
+    N, na = sh.N, sh.na
+    return f"""/** Controller state, owned by the caller; set by seadrive_ctl_init only. */
 typedef struct {{
     sdq_ws_t qp;              /* OSQP's solver (workspace, settings, factorisation) */
     long k;                   /* drive samples stepped since init */
@@ -159,18 +186,6 @@ typedef struct {{
     int last_status, last_iter;
 {cascade}}} seadrive_ctl_t;
 
-/** Reset to the initial state (before the first sample). */
-void seadrive_ctl_init(seadrive_ctl_t *s);
-
-/** One sample: the measurements in, the torque commands out. Returns 0, or OSQP's error code
- *  when a bucket update fails (the torque is then the held one). */
-int seadrive_ctl_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, seadrive_ctl_out_t *out);
-
-#ifdef __cplusplus
-}} /* extern "C" */
-#endif
-
-#endif /* SEADRIVE_CTL_H */
 """
 
 
@@ -284,9 +299,170 @@ static void cascade_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, double 
     return kernel, reset, "    cascade_step(s, in, u);\n"
 
 
-def mpc_controller_c(sh: MpcShape, *, design_name: str, versions: str) -> str:
-    """``controller.c`` of the MPC export (the sample logic; see the module docstring)."""
-    kernel, fb_reset, fb_step = _fallback_c(sh)
+#: The sample logic's C functions that take nothing from the design (sizes come as macros).
+_C_BODY = r"""static double clip(double v, double lim)
+{
+    return v < -lim ? -lim : (v > lim ? lim : v);
+}
+
+static int key_of(double el)
+{
+    double r = nearbyint(el / SEADRIVE_CTL_EL_STEP_RAD);  /* round half to even, as Python's round */
+    if (!(r >= (double)SEADRIVE_CTL_KEY_LO)) return SEADRIVE_CTL_KEY_LO;  /* NaN too */
+    if (r > (double)SEADRIVE_CTL_KEY_HI) return SEADRIVE_CTL_KEY_HI;
+    return (int)r;
+}
+
+static int set_key(seadrive_ctl_t *s, int key)
+{
+    int b = key - SEADRIVE_CTL_KEY_LO;
+    OSQPInt rc = osqp_update_data_mat(SDQ_SOLVER(&s->qp), sdm_px + (long)b * SDM_NPX, sdm_px_idx, SDM_NPX,
+                                      sdm_ax + (long)b * SDM_NAX, sdm_ax_idx, SDM_NAX);
+    s->key = key;
+    s->updates += 1;
+    return (int)rc;
+}
+
+/* the reference over the horizon: constant-acceleration extrapolation of the measured one */
+static void window(seadrive_ctl_t *s, const seadrive_ctl_in_t *in)
+{
+    const double a[NA] = {in->ref_az_rad, in->ref_el_rad};
+    const double r[NA] = {in->ref_az_rate_rad_s, in->ref_el_rate_rad_s};
+    const double c[NA] = {in->ref_az_accel_rad_s2, in->ref_el_accel_rad_s2};
+    int k, i;
+    for (k = 0; k <= NH; ++k) {
+        for (i = 0; i < NA; ++i) {
+            s->w[k][3 * i] = a[i] + sdm_tau[k] * r[i] + sdm_tau2[k] * c[i];
+            s->w[k][3 * i + 1] = r[i] + sdm_tau[k] * c[i];
+            s->w[k][3 * i + 2] = c[i];
+        }
+    }
+}
+
+static void observer(seadrive_ctl_t *s, const seadrive_ctl_in_t *in)
+{
+    const double y[NA] = {in->az_rad, in->el_rad};
+    int i, j, r;
+    if (!s->started) {  /* the reference state at the measured angles */
+        for (i = 0; i < NA; ++i) {
+            const double *tm = i == 0 ? sdm_tm_az + (long)(s->key - SEADRIVE_CTL_KEY_LO) * (NX0 + 1) * 4 : sdm_tm_el;
+            const double *ca = sdm_c_angle + xoff[i];
+            double x[NX0 > NX1 ? NX0 : NX1];
+            double cx = 0.0, cc = 0.0;
+            for (j = 0; j < nx[i]; ++j) {
+                x[j] = tm[4 * j] * s->w[0][3 * i] + tm[4 * j + 1] * s->w[0][3 * i + 1] + tm[4 * j + 2] * s->w[0][3 * i + 2];
+                cx += ca[j] * x[j];
+                cc += ca[j] * ca[j];
+            }
+            for (j = 0; j < nx[i]; ++j) s->z[xoff[i] + j] = x[j] + ca[j] * (y[i] - cx) / cc;
+            s->z[NT + i] = 0.0;
+        }
+        s->started = 1;
+        return;
+    } else {
+        double v[NZ + 3 * NA];
+        double zn[NZ];
+        const double *m = sdm_obs_val + (long)(s->key - SEADRIVE_CTL_KEY_LO) * SDM_NOBS;
+        for (j = 0; j < NZ; ++j) v[j] = s->z[j];
+        for (i = 0; i < NA; ++i) {
+            v[NZ + i] = s->u[i];
+            v[NZ + NA + i] = s->f_prev[i];
+            v[NZ + 2 * NA + i] = y[i];
+        }
+        for (r = 0; r < NZ; ++r) {
+            double acc = 0.0;
+            for (j = sdm_obs_ptr[r]; j < sdm_obs_ptr[r + 1]; ++j) acc += m[j] * v[sdm_obs_col[j]];
+            zn[r] = acc;
+        }
+        for (j = 0; j < NZ; ++j) s->z[j] = zn[j];
+    }
+}
+
+/* the modelled disturbance along the horizon: the observer's estimate plus the friction model */
+static void disturbance(seadrive_ctl_t *s)
+{
+    int k, i;
+    for (k = 0; k <= NH; ++k) {
+        for (i = 0; i < NA; ++i) s->d[k][i] = s->z[NT + i];
+    }
+#if FRICTION
+    for (i = 0; i < NA; ++i) {
+        const double *fr = sdm_fric + 4 * i;
+        const double band = sdm_fric[4 * NA];
+        long idx = (long)nearbyint(s->w[0][3 * i] * (18000.0 / 3.14159265358979311600)) % 36000L;
+        double fac, cl, st;
+        if (idx < 0) idx += 36000L;
+        fac = sdm_fac[36000L * i + idx];
+        cl = fr[0] * fac;
+        st = fr[1] * fac;
+        for (k = 0; k <= NH; ++k) {
+            double v = s->w[k][3 * i + 1];
+            double vr = v / fr[2];
+            double level = cl + (st - cl) * exp(-(vr * vr));
+            double f = -level * tanh(v / band) - fr[3] * v;
+            if (k == 0) s->f_prev[i] = f;
+            s->d[k][i] += f;
+        }
+    }
+#endif
+}
+
+/* q, the bounds and the feed-forward of one sample: one sparse product per axis */
+static void qp_vectors(seadrive_ctl_t *s)
+{
+    int i, r, j, k;
+    const double *isx = sdm_inv_sx + (long)(s->key - SEADRIVE_CTL_KEY_LO) * NT;
+    for (i = 0; i < NA; ++i) {
+        double p[3 + (NX0 > NX1 ? NX0 : NX1) + NH + 1 + 2];
+        const int *ptr = i == 0 ? sdm_gaz_ptr : sdm_gel_ptr;
+        const int *col = i == 0 ? sdm_gaz_col : sdm_gel_col;
+        const double *g = i == 0 ? sdm_gaz_val + (long)(s->key - SEADRIVE_CTL_KEY_LO) * SDM_NGAZ : sdm_gel_val;
+        int o = 0;
+        for (j = 0; j < 3; ++j) p[o++] = s->w[0][3 * i + j];
+        for (j = 0; j < nx[i]; ++j) p[o++] = s->z[xoff[i] + j] * isx[xoff[i] + j];
+        for (k = 0; k <= NH; ++k) p[o++] = s->d[k][i];
+        p[o++] = s->u[i];
+        p[o] = 1.0;
+        for (r = 0; r < NROW; ++r) {
+            double acc = 0.0;
+            for (j = ptr[r]; j < ptr[r + 1]; ++j) acc += g[j] * p[col[j]];
+            if (r < NV) s->q[i * NV + r] = acc;
+            else if (r < NV + NIN) {
+                s->l[i * NIN + r - NV] = acc + sdm_lo[i * NIN + r - NV];
+                s->uu[i * NIN + r - NV] = acc + sdm_hi[i * NIN + r - NV];
+            } else s->uff[i][r - NV - NIN] = acc;
+        }
+    }
+}
+
+static int solve(seadrive_ctl_t *s)
+{
+    OSQPSolver *sv = SDQ_SOLVER(&s->qp);
+    int j, st, ok;
+    osqp_update_data_vec(sv, s->q, s->l, s->uu);
+    for (j = 0; j < NA * NV; ++j) s->xw[j] = s->x_ws[j + (j % NH < NH - 1 ? 1 : 0)];
+    for (j = 0; j < NA * NIN; ++j) s->yw[j] = s->y_ws[j + (j % NH < NH - 1 ? 1 : 0)];
+    osqp_warm_start(sv, s->xw, s->yw);
+    osqp_solve(sv);
+    st = (int)sv->info->status_val;
+    s->last_status = st;
+    s->last_iter = (int)sv->info->iter;
+    s->solves += 1;
+    ok = st == OSQP_SOLVED || ((st == OSQP_MAX_ITER_REACHED || st == OSQP_SOLVED_INACCURATE)
+                               && sv->info->prim_res <= 10.0 * sv->settings->eps_abs);
+    if (ok) {
+        memcpy(s->x_ws, sv->solution->x, sizeof s->x_ws);
+        memcpy(s->y_ws, sv->solution->y, sizeof s->y_ws);
+    }
+    return ok;
+}
+
+"""
+
+
+def _c_head(sh: MpcShape, *, design_name: str, versions: str) -> str:
+    """The head of ``controller.c``: sizes, constants, the fallback cascade's kernel."""
+    kernel, _fb_reset, _fb_step = _fallback_c(sh)
     N, na, nv, nin = sh.N, sh.na, sh.nv, sh.nin
     n0, n1 = sh.nx
     return f"""/* controller.c: design "{design_name}": the linear MPC, exported by seadrive ({versions}).
@@ -320,164 +496,12 @@ static const int nx[NA] = {{NX0, NX1}};
 static const int xoff[NA] = {{0, NX0}};
 
 {kernel}
-static double clip(double v, double lim)
-{{
-    return v < -lim ? -lim : (v > lim ? lim : v);
-}}
+"""
 
-static int key_of(double el)
-{{
-    double r = nearbyint(el / SEADRIVE_CTL_EL_STEP_RAD);  /* round half to even, as Python's round */
-    if (!(r >= (double)SEADRIVE_CTL_KEY_LO)) return SEADRIVE_CTL_KEY_LO;  /* NaN too */
-    if (r > (double)SEADRIVE_CTL_KEY_HI) return SEADRIVE_CTL_KEY_HI;
-    return (int)r;
-}}
 
-static int set_key(seadrive_ctl_t *s, int key)
-{{
-    int b = key - SEADRIVE_CTL_KEY_LO;
-    OSQPInt rc = osqp_update_data_mat(SDQ_SOLVER(&s->qp), sdm_px + (long)b * SDM_NPX, sdm_px_idx, SDM_NPX,
-                                      sdm_ax + (long)b * SDM_NAX, sdm_ax_idx, SDM_NAX);
-    s->key = key;
-    s->updates += 1;
-    return (int)rc;
-}}
-
-/* the reference over the horizon: constant-acceleration extrapolation of the measured one */
-static void window(seadrive_ctl_t *s, const seadrive_ctl_in_t *in)
-{{
-    const double a[NA] = {{in->ref_az_rad, in->ref_el_rad}};
-    const double r[NA] = {{in->ref_az_rate_rad_s, in->ref_el_rate_rad_s}};
-    const double c[NA] = {{in->ref_az_accel_rad_s2, in->ref_el_accel_rad_s2}};
-    int k, i;
-    for (k = 0; k <= NH; ++k) {{
-        for (i = 0; i < NA; ++i) {{
-            s->w[k][3 * i] = a[i] + sdm_tau[k] * r[i] + sdm_tau2[k] * c[i];
-            s->w[k][3 * i + 1] = r[i] + sdm_tau[k] * c[i];
-            s->w[k][3 * i + 2] = c[i];
-        }}
-    }}
-}}
-
-static void observer(seadrive_ctl_t *s, const seadrive_ctl_in_t *in)
-{{
-    const double y[NA] = {{in->az_rad, in->el_rad}};
-    int i, j, r;
-    if (!s->started) {{  /* the reference state at the measured angles */
-        for (i = 0; i < NA; ++i) {{
-            const double *tm = i == 0 ? sdm_tm_az + (long)(s->key - SEADRIVE_CTL_KEY_LO) * (NX0 + 1) * 4 : sdm_tm_el;
-            const double *ca = sdm_c_angle + xoff[i];
-            double x[NX0 > NX1 ? NX0 : NX1];
-            double cx = 0.0, cc = 0.0;
-            for (j = 0; j < nx[i]; ++j) {{
-                x[j] = tm[4 * j] * s->w[0][3 * i] + tm[4 * j + 1] * s->w[0][3 * i + 1] + tm[4 * j + 2] * s->w[0][3 * i + 2];
-                cx += ca[j] * x[j];
-                cc += ca[j] * ca[j];
-            }}
-            for (j = 0; j < nx[i]; ++j) s->z[xoff[i] + j] = x[j] + ca[j] * (y[i] - cx) / cc;
-            s->z[NT + i] = 0.0;
-        }}
-        s->started = 1;
-        return;
-    }} else {{
-        double v[NZ + 3 * NA];
-        double zn[NZ];
-        const double *m = sdm_obs_val + (long)(s->key - SEADRIVE_CTL_KEY_LO) * SDM_NOBS;
-        for (j = 0; j < NZ; ++j) v[j] = s->z[j];
-        for (i = 0; i < NA; ++i) {{
-            v[NZ + i] = s->u[i];
-            v[NZ + NA + i] = s->f_prev[i];
-            v[NZ + 2 * NA + i] = y[i];
-        }}
-        for (r = 0; r < NZ; ++r) {{
-            double acc = 0.0;
-            for (j = sdm_obs_ptr[r]; j < sdm_obs_ptr[r + 1]; ++j) acc += m[j] * v[sdm_obs_col[j]];
-            zn[r] = acc;
-        }}
-        for (j = 0; j < NZ; ++j) s->z[j] = zn[j];
-    }}
-}}
-
-/* the modelled disturbance along the horizon: the observer's estimate plus the friction model */
-static void disturbance(seadrive_ctl_t *s)
-{{
-    int k, i;
-    for (k = 0; k <= NH; ++k) {{
-        for (i = 0; i < NA; ++i) s->d[k][i] = s->z[NT + i];
-    }}
-#if FRICTION
-    for (i = 0; i < NA; ++i) {{
-        const double *fr = sdm_fric + 4 * i;
-        const double band = sdm_fric[4 * NA];
-        long idx = (long)nearbyint(s->w[0][3 * i] * (18000.0 / 3.14159265358979311600)) % 36000L;
-        double fac, cl, st;
-        if (idx < 0) idx += 36000L;
-        fac = sdm_fac[36000L * i + idx];
-        cl = fr[0] * fac;
-        st = fr[1] * fac;
-        for (k = 0; k <= NH; ++k) {{
-            double v = s->w[k][3 * i + 1];
-            double vr = v / fr[2];
-            double level = cl + (st - cl) * exp(-(vr * vr));
-            double f = -level * tanh(v / band) - fr[3] * v;
-            if (k == 0) s->f_prev[i] = f;
-            s->d[k][i] += f;
-        }}
-    }}
-#endif
-}}
-
-/* q, the bounds and the feed-forward of one sample: one sparse product per axis */
-static void qp_vectors(seadrive_ctl_t *s)
-{{
-    int i, r, j, k;
-    const double *isx = sdm_inv_sx + (long)(s->key - SEADRIVE_CTL_KEY_LO) * NT;
-    for (i = 0; i < NA; ++i) {{
-        double p[3 + (NX0 > NX1 ? NX0 : NX1) + NH + 1 + 2];
-        const int *ptr = i == 0 ? sdm_gaz_ptr : sdm_gel_ptr;
-        const int *col = i == 0 ? sdm_gaz_col : sdm_gel_col;
-        const double *g = i == 0 ? sdm_gaz_val + (long)(s->key - SEADRIVE_CTL_KEY_LO) * SDM_NGAZ : sdm_gel_val;
-        int o = 0;
-        for (j = 0; j < 3; ++j) p[o++] = s->w[0][3 * i + j];
-        for (j = 0; j < nx[i]; ++j) p[o++] = s->z[xoff[i] + j] * isx[xoff[i] + j];
-        for (k = 0; k <= NH; ++k) p[o++] = s->d[k][i];
-        p[o++] = s->u[i];
-        p[o] = 1.0;
-        for (r = 0; r < NROW; ++r) {{
-            double acc = 0.0;
-            for (j = ptr[r]; j < ptr[r + 1]; ++j) acc += g[j] * p[col[j]];
-            if (r < NV) s->q[i * NV + r] = acc;
-            else if (r < NV + NIN) {{
-                s->l[i * NIN + r - NV] = acc + sdm_lo[i * NIN + r - NV];
-                s->uu[i * NIN + r - NV] = acc + sdm_hi[i * NIN + r - NV];
-            }} else s->uff[i][r - NV - NIN] = acc;
-        }}
-    }}
-}}
-
-static int solve(seadrive_ctl_t *s)
-{{
-    OSQPSolver *sv = SDQ_SOLVER(&s->qp);
-    int j, st, ok;
-    osqp_update_data_vec(sv, s->q, s->l, s->uu);
-    for (j = 0; j < NA * NV; ++j) s->xw[j] = s->x_ws[j + (j % NH < NH - 1 ? 1 : 0)];
-    for (j = 0; j < NA * NIN; ++j) s->yw[j] = s->y_ws[j + (j % NH < NH - 1 ? 1 : 0)];
-    osqp_warm_start(sv, s->xw, s->yw);
-    osqp_solve(sv);
-    st = (int)sv->info->status_val;
-    s->last_status = st;
-    s->last_iter = (int)sv->info->iter;
-    s->solves += 1;
-    ok = st == OSQP_SOLVED || ((st == OSQP_MAX_ITER_REACHED || st == OSQP_SOLVED_INACCURATE)
-                               && sv->info->prim_res <= 10.0 * sv->settings->eps_abs);
-    if (ok) {{
-        memcpy(s->x_ws, sv->solution->x, sizeof s->x_ws);
-        memcpy(s->y_ws, sv->solution->y, sizeof s->y_ws);
-    }}
-    return ok;
-}}
-
-#define HAVE_CASCADE {1 if sh.fallback is not None else 0}
+def _c_tail(sh: MpcShape, fb_reset: str, fb_step: str) -> str:
+    """The fallback, the MPC sample and the API functions of ``controller.c``."""
+    return f"""#define HAVE_CASCADE {1 if sh.fallback is not None else 0}
 #if !HAVE_CASCADE
 /* the saturated LQ law about the exact-tracking state of the measured reference (no cascade) */
 static void lq_law(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, double *u)
@@ -546,6 +570,17 @@ void seadrive_ctl_init(seadrive_ctl_t *s)
     s->key = {sh.key0};  /* the bucket OSQP's workspace was set up with */
 }}
 
+void seadrive_ctl_anchor(seadrive_ctl_t *s, const double *z, const double *f_prev, const double *u)
+{{
+    int i;
+    for (i = 0; i < NZ; ++i) s->z[i] = z[i];
+    for (i = 0; i < NA; ++i) {{
+        s->f_prev[i] = f_prev[i];
+        s->u[i] = u[i];
+    }}
+    s->started = 1;
+}}
+
 int seadrive_ctl_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, seadrive_ctl_out_t *out)
 {{
     int rc = 0;
@@ -565,6 +600,12 @@ int seadrive_ctl_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, seadrive_c
     return rc;
 }}
 """
+
+
+def mpc_controller_c(sh: MpcShape, *, design_name: str, versions: str) -> str:
+    """``controller.c`` of the MPC export (the sample logic; see the module docstring)."""
+    _kernel, fb_reset, fb_step = _fallback_c(sh)
+    return _c_head(sh, design_name=design_name, versions=versions) + _C_BODY + _c_tail(sh, fb_reset, fb_step)
 
 
 def mpc_makefile() -> str:

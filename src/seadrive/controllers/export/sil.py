@@ -41,6 +41,33 @@ def _private_source(path: Path) -> str:
     return path.read_text()
 
 
+def _sources(folder: Path, doc: dict[str, Any]) -> tuple[dict[str, str], tuple[str, ...]]:
+    """The export's C (relative name -> text, each checked private) and the compiler flags: the
+    cascade's ``controller.c`` / ``.h``; an MPC's ``c_sources``, its headers and include folders
+    (``controller.json``), OSQP's sources with their own flags' warnings allowed."""
+    names = list(doc.get("c_sources", ["controller.c"]))
+    incs = [str(d) for d in doc.get("c_include_dirs", ["."])]
+    for n in [*names, *incs]:
+        if Path(n).is_absolute() or ".." in Path(n).parts:
+            raise DesignError(f"{folder / 'controller.json'}: source {n!r} outside the export folder")
+    headers = [str(p.relative_to(folder)) for d in incs for p in sorted((folder / d).glob("*.h"))]
+    for n in [*names, *headers]:  # every folder between the export's and the file: ours, not writable by others
+        for p in Path(n).parents:
+            if str(p) != ".":
+                _private_source_dir(folder / p)
+    sources = {n: _private_source(folder / n) for n in dict.fromkeys([*names, *headers, "controller.h"])}
+    sources["sil_shim.c"] = cgen.SIL_SHIM
+    cflags = cgen.CFLAGS if "c_sources" not in doc else ("-std=c99", "-O2", *(f"-I{d}" for d in incs))
+    return sources, cflags
+
+
+def _private_source_dir(path: Path) -> None:
+    st = os.stat(path)
+    if st.st_uid != os.getuid() or st.st_mode & 0o022:
+        raise DesignError(f"{path}: owned by another user or writable by group/others: refusing to compile and "
+                          "run code from it (expected a folder only you can write)")
+
+
 class ExportedController(Controller):
     """The C controller of an export folder, compiled privately and stepped through ctypes.
 
@@ -76,13 +103,9 @@ class ExportedController(Controller):
             raise DesignError(f"{folder / 'controller.json'}: expected {N_Y} inputs, got {len(doc.get('inputs', ()))}")
         self.info = {k: doc.get(k) for k in ("format", "design", "controller", "schedule")}
         self.folder = folder
-        sources = {
-            "controller.c": _private_source(folder / "controller.c"),
-            "controller.h": _private_source(folder / "controller.h"),
-            "sil_shim.c": cgen.SIL_SHIM,
-        }
+        sources, cflags = _sources(folder, doc)
         try:
-            self._tmp, so = cgen.compile_private(sources, shared=True, output="libseadrive_sil.so")
+            self._tmp, so = cgen.compile_private(sources, shared=True, output="libseadrive_sil.so", cflags=cflags)
             self._lib = cgen.load_library(so)
         except RuntimeError as exc:
             raise DesignError(f"{folder}: the exported controller does not build: {exc}") from None
