@@ -27,12 +27,21 @@ DURATION_S = 1.0  # a short record (the full 60 s run is measured by hand, READM
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory, tushev):
+def design(tushev):
+    """tushev2015 with a [mount] elevation range of 50-70 deg: 43 elevation buckets in the C
+    instead of 183 (0-90 deg), a smaller export that builds faster; the run (target el 60 deg,
+    the ship's motion) stays inside it."""
+    return dataclasses.replace(tushev, mount=dataclasses.replace(tushev.mount, elevation_min_deg=50.0,
+                                                                 elevation_max_deg=70.0))
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, design):
     from seadrive.jobs.export import job_export
 
     folder = tmp_path_factory.mktemp("export_mpc") / "tushev2015_mpc"
     # the C is built and replayed by the tests themselves (one build less than check_c=True)
-    return job_export(tushev, folder, controller="mpc", duration_s=DURATION_S, quiet=True, check_c=False)
+    return job_export(design, folder, controller="mpc", duration_s=DURATION_S, quiet=True, check_c=False)
 
 
 def _build(src, dst):
@@ -49,11 +58,11 @@ def _replay(dst, name="replay.csv"):
 
 @gcc
 def test_replay_within_the_solver_tolerance_and_can_fail(exported, tmp_path):
-    from seadrive.controllers.export import replay
+    from seadrive.controllers.export.mpcreplay import read_mpc_replay
 
     folder = exported["folder"]
     ctl = exported["controller"]
-    tol, t, _Y, U = replay.read_replay(folder / "replay.csv")
+    tol, t, _Y, U, S = read_mpc_replay(folder / "replay.csv")
     # the stated tolerance: OSQP's eps_abs on the scaled QP times the torque scale
     assert tol == pytest.approx(ctl.qp.settings["eps_abs"] * max(ctl.qp.su))
     assert "eps_abs" in (folder / "replay.csv").read_text().split("\nt_s,")[0]
@@ -65,7 +74,7 @@ def test_replay_within_the_solver_tolerance_and_can_fail(exported, tmp_path):
     lines = (dst / "replay.csv").read_text().splitlines()
     k = next(i for i, ln in enumerate(lines) if not ln.startswith("#")) + 1 + t.size // 2
     cols = lines[k].split(",")
-    cols[-2] = repr(float(cols[-2]) + 2 * tol)
+    cols[12] = repr(float(cols[12]) + 2 * tol)  # torque_az_nm
     lines[k] = ",".join(cols)
     (dst / "bad.csv").write_text("\n".join(lines) + "\n")
     rc, f = _replay(dst, "bad.csv")
@@ -78,15 +87,15 @@ def test_replay_within_the_solver_tolerance_and_can_fail(exported, tmp_path):
     assert r.returncode == 0, r.stderr
     rc, f = _replay(dst)
     assert rc == 1 and float(f["max_abs_error_nm"]) > tol
-    assert U.shape == (t.size, 2)
+    assert U.shape == (t.size, 2) and S.shape == (t.size, ctl.qp.nt + 4)
 
 
 @gcc
-def test_sil_closed_loop_has_the_native_statistics(exported, tushev):
+def test_sil_closed_loop_has_the_native_statistics(exported, design):
     from seadrive.controllers.export.sil import ExportedController
     from seadrive.sim.simulator import Simulator
 
-    d = dataclasses.replace(tushev, simulation=dataclasses.replace(tushev.simulation, duration_s=1.0, settle_s=0.3))
+    d = dataclasses.replace(design, simulation=dataclasses.replace(design.simulation, duration_s=1.0, settle_s=0.3))
     native = Simulator(d, exported["controller"]).run()
     sil = Simulator(d, ExportedController(exported["folder"], d)).run()
     for key in ("los", "azimuth", "elevation"):

@@ -10,7 +10,8 @@ simulator (software in the loop).
 Files
 -----
 ``controller.h``, ``controller.c`` (:mod:`.cgen`: CasADi's C of the controller's one symbolic
-update, wrapped in the documented struct API), ``Makefile``, ``replay.c``, ``replay.csv``
+update, wrapped in the documented struct API; for the linear MPC :mod:`.mpc`: the sample logic,
+OSQP's embedded solver and the per-elevation tables), ``Makefile``, ``replay.c``, ``replay.csv``
 (:mod:`.replay`), ``controller.mat`` (:mod:`.mat`), ``schedule.csv``, ``controller.json``,
 ``EXPORT.md`` (:mod:`.tables`).
 """
@@ -124,18 +125,7 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     ).encode()
     verification: dict[str, Any] = {"casadi_update_replay_max_error_nm": err}
     if check_c:
-        try:
-            res = verify(files)
-        except RuntimeError as exc:
-            if "no C compiler" not in str(exc) and "no 'make'" not in str(exc):
-                raise
-            verification["c_replay"] = f"not verified: {exc}"
-        else:
-            if not res["passed"]:
-                raise RuntimeError(f"the exported C does not reproduce the run: {res['line']} "
-                                   f"(tolerance {REPLAY_TOLERANCE_NM:g} N m)")
-            verification["c_build"] = f"make with {' '.join(cgen.STRICT_CFLAGS)}: ok"
-            verification["c_replay"] = res["line"]
+        check_c_replay(files, REPLAY_TOLERANCE_NM, verification, "")
     table = tables.schedule_table(ctl)
     spaces = mat.controller_state_spaces(ctl)
     plants = mat.plant_family(ctl.design, spaces["azimuth"]["el"])
@@ -147,6 +137,40 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     files["controller.json"] = _json(tables.controller_document(ctl, table, spaces, extra))
     files["EXPORT.md"] = tables.export_markdown(ctl, table, spaces, extra).encode()
     return files, verification
+
+
+def check_c_replay(files: dict[str, bytes], tolerance_nm: float, verification: dict[str, Any], build_note: str) -> None:
+    """Build and replay (:func:`verify`), record the result in ``verification`` (``c_build``,
+    ``c_replay``; without a compiler ``c_replay`` says "not verified" and why).
+
+    Parameters
+    ----------
+    files
+        The export's files.
+    tolerance_nm
+        The replay's tolerance (N m), for the message.
+    verification
+        Updated in place.
+    build_note
+        Appended to the ``c_build`` line (e.g. the flags of third-party sources).
+
+    Raises
+    ------
+    RuntimeError
+        The build fails, or the replay exceeds its tolerance.
+    """
+    try:
+        res = verify(files)
+    except RuntimeError as exc:
+        if "no C compiler" not in str(exc) and "no 'make'" not in str(exc):
+            raise
+        verification["c_replay"] = f"not verified: {exc}"
+        return
+    if not res["passed"]:
+        raise RuntimeError(f"the exported C does not reproduce the run: {res['line']} "
+                           f"(tolerance {tolerance_nm:g} N m)")
+    verification["c_build"] = f"make with {' '.join(cgen.STRICT_CFLAGS)}{build_note}: ok"
+    verification["c_replay"] = res["line"]
 
 
 def _json(doc: dict[str, Any]) -> bytes:

@@ -9,6 +9,7 @@ with the QP data per elevation bucket, ``schedule.csv``, ``controller.json`` and
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -114,8 +115,6 @@ def export_files_mpc(ctl, design, t: NDArray[np.float64], Y: NDArray[np.float64]
     """
     import osqp
 
-    from . import verify
-
     files, sh, tables = _sources(ctl, design)
     tol = mpc_replay_tolerance_nm(ctl)
     S = record_states(ctl, t, Y, U)  # the state after each sample; checks the record bit for bit
@@ -134,19 +133,13 @@ def export_files_mpc(ctl, design, t: NDArray[np.float64], Y: NDArray[np.float64]
     ).encode()
     verification: dict[str, Any] = {}
     if check_c:
-        try:
-            res = verify(files)
-        except RuntimeError as exc:
-            if "no C compiler" not in str(exc) and "no 'make'" not in str(exc):
-                raise
-            verification["c_replay"] = f"not verified: {exc}"
-        else:
-            if not res["passed"]:
-                raise RuntimeError(f"the exported C does not reproduce the run: {res['line']} (tolerance {tol:g} N m)")
-            verification["c_build"] = f"make with {' '.join(cgen.STRICT_CFLAGS)} (OSQP's sources: -std=c99 -O2): ok"
-            verification["c_replay"] = res["line"]
-            verification["c_replay_max_abs_error_nm"] = res["max_abs_error_nm"]
-            verification["c_mean_step_ns"] = res["mean_step_ns"]
+        from . import check_c_replay
+
+        check_c_replay(files, tol, verification, " (OSQP's sources: -std=c99 -O2)")
+        m = re.search(r"max_abs_error_nm=(\S+) mean_step_ns=(\S+)", verification.get("c_replay", ""))
+        if m:
+            verification["c_replay_max_abs_error_nm"] = float(m.group(1))
+            verification["c_mean_step_ns"] = float(m.group(2))
     osqp_files = sorted(n for n in files if n.startswith("osqp/"))
     extra = {"osqp_version": osqp.__version__, "verification": verification,
              "replay": {"samples": int(t.size), "run": run_note, "tolerance_nm": tol},

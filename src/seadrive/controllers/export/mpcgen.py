@@ -66,19 +66,26 @@ class MpcShape:
         self.friction = ctl.disturbance_model is not None
 
 
-def mpc_controller_h(sh: MpcShape, *, design_name: str, title: str) -> str:
-    """``controller.h`` of the MPC export: the same API as the cascade's (input, output and
-    state structs, ``seadrive_ctl_init``, ``seadrive_ctl_step``)."""
-    fields = "\n".join(f"    /** {name}: {doc} ({unit}) */\n    double {cf};" for name, cf, unit, doc in FIELDS)
-    fb = sh.fallback
-    cascade = (f"""    /* the fallback cascade (CasADi's code of its update): state and work space */
+def _h_cascade(fb: KernelSource | None) -> str:
+    """The fallback cascade's members of the state struct (none without a cascade)."""
+    if fb is None:
+        return ""
+    return f"""    /* the fallback cascade (CasADi's code of its update): state and work space */
     double cx[{fb.n_x}];
     double cx_next[{fb.n_x}];
     const double *carg[{max(fb.sz_arg, 1)}];
     double *cres[{max(fb.sz_res, 1)}];
     int ciw[{max(fb.sz_iw, 1)}];
     double cw[{max(fb.sz_w, 1)}];
-""" if fb is not None else "")
+"""
+
+
+def mpc_controller_h(sh: MpcShape, *, design_name: str, title: str) -> str:
+    """``controller.h`` of the MPC export: the same API as the cascade's (input, output and
+    state structs, ``seadrive_ctl_init``, ``seadrive_ctl_step``)."""
+    fields = "\n".join(f"    /** {name}: {doc} ({unit}) */\n    double {cf};" for name, cf, unit, doc in FIELDS)
+    fb = sh.fallback
+    cascade = _h_cascade(fb)
     N = sh.N
     return f"""/* controller.h: the {title} of design "{design_name}", both axes, exported by seadrive.
  *
@@ -299,6 +306,32 @@ static void cascade_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, double 
     return kernel, reset, "    cascade_step(s, in, u);\n"
 
 
+#: The saturated LQ law, the fallback without a cascade.
+_C_LQ = r"""#if !HAVE_CASCADE
+/* the saturated LQ law about the exact-tracking state of the measured reference (no cascade) */
+static void lq_law(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, double *u)
+{
+    const double ra[NA] = {in->ref_az_rad, in->ref_el_rad};
+    const double rr[NA] = {in->ref_az_rate_rad_s, in->ref_el_rate_rad_s};
+    const double rc[NA] = {in->ref_az_accel_rad_s2, in->ref_el_accel_rad_s2};
+    int i, j;
+    for (i = 0; i < NA; ++i) {
+        long b = (long)(s->key - SEADRIVE_CTL_KEY_LO);
+        const double *tm = i == 0 ? sdm_tm_az + b * (NX0 + 1) * 4 : sdm_tm_el;
+        const double *kg = i == 0 ? sdm_lq_az + b * NX0 : sdm_lq_el;
+        const double pv[4] = {ra[i], rr[i], rc[i], s->d[0][i]};
+        double acc = 0.0, uf = 0.0;
+        for (j = 0; j <= nx[i]; ++j) {
+            double xu = tm[4 * j] * pv[0] + tm[4 * j + 1] * pv[1] + tm[4 * j + 2] * pv[2] + tm[4 * j + 3] * pv[3];
+            if (j == nx[i]) uf = xu;
+            else acc += kg[j] * (s->z[xoff[i] + j] - xu);
+        }
+        u[i] = uf - acc;
+    }
+}
+#endif
+"""
+
 #: The sample logic's C functions that take nothing from the design (sizes come as macros).
 _C_BODY = r"""static double clip(double v, double lim)
 {
@@ -502,30 +535,7 @@ static const int xoff[NA] = {{0, NX0}};
 def _c_tail(sh: MpcShape, fb_reset: str, fb_step: str) -> str:
     """The fallback, the MPC sample and the API functions of ``controller.c``."""
     return f"""#define HAVE_CASCADE {1 if sh.fallback is not None else 0}
-#if !HAVE_CASCADE
-/* the saturated LQ law about the exact-tracking state of the measured reference (no cascade) */
-static void lq_law(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, double *u)
-{{
-    const double ra[NA] = {{in->ref_az_rad, in->ref_el_rad}};
-    const double rr[NA] = {{in->ref_az_rate_rad_s, in->ref_el_rate_rad_s}};
-    const double rc[NA] = {{in->ref_az_accel_rad_s2, in->ref_el_accel_rad_s2}};
-    int i, j;
-    for (i = 0; i < NA; ++i) {{
-        long b = (long)(s->key - SEADRIVE_CTL_KEY_LO);
-        const double *tm = i == 0 ? sdm_tm_az + b * (NX0 + 1) * 4 : sdm_tm_el;
-        const double *kg = i == 0 ? sdm_lq_az + b * NX0 : sdm_lq_el;
-        const double pv[4] = {{ra[i], rr[i], rc[i], s->d[0][i]}};
-        double acc = 0.0, uf = 0.0;
-        for (j = 0; j <= nx[i]; ++j) {{
-            double xu = tm[4 * j] * pv[0] + tm[4 * j + 1] * pv[1] + tm[4 * j + 2] * pv[2] + tm[4 * j + 3] * pv[3];
-            if (j == nx[i]) uf = xu;
-            else acc += kg[j] * (s->z[xoff[i] + j] - xu);
-        }}
-        u[i] = uf - acc;
-    }}
-}}
-#endif
-
+""" + _C_LQ + f"""
 static void fallback_step(seadrive_ctl_t *s, const seadrive_ctl_in_t *in, double *u)
 {{
 {fb_step}}}

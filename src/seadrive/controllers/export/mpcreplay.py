@@ -25,7 +25,7 @@ from ..base import Measurement
 from .cgen import FIELDS
 from .replay import COLUMNS
 
-__all__ = ["record_states", "mpc_replay_csv", "mpc_replay_c"]
+__all__ = ["record_states", "mpc_replay_csv", "read_mpc_replay", "mpc_replay_c"]
 
 
 def record_states(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -73,6 +73,37 @@ def mpc_replay_csv(t, Y, U, S, *, tolerance_nm: float, header: list[str]) -> str
     return buf.getvalue()
 
 
+def read_mpc_replay(path) -> tuple[float, NDArray, NDArray, NDArray, NDArray]:
+    """``(tolerance_nm, t, Y, U, S)`` from an MPC export's ``replay.csv`` (``S``: the state
+    columns).
+
+    Parameters
+    ----------
+    path
+        The file.
+
+    Raises
+    ------
+    ValueError
+        No ``tolerance_nm`` line, or not the MPC record's leading columns.
+    """
+    tol, names, rows = None, None, []
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("#"):
+                if "tolerance_nm =" in line:
+                    tol = float(line.split("tolerance_nm =", 1)[1])
+            elif names is None:
+                names = tuple(line.strip().split(","))
+            else:
+                rows.append(line)
+    if tol is None or names is None or names[: len(COLUMNS)] != COLUMNS or names[-1] != "f_prev_el_nm":
+        raise ValueError(f"{path}: expected a 'tolerance_nm =' line and the MPC record's columns")
+    data = np.loadtxt(rows, delimiter=",", ndmin=2)
+    k = len(COLUMNS)
+    return tol, data[:, 0], data[:, 1 : k - 2], data[:, k - 2 : k], data[:, k:]
+
+
 _REPLAY_C = r"""/* replay.c: back-to-back test of the exported MPC against the simulator.
  *
  * ./replay replay.csv [--free]   steps the controller over every row of the file (the inputs the
@@ -82,8 +113,9 @@ _REPLAY_C = r"""/* replay.c: back-to-back test of the exported MPC against the s
  * --free it runs from seadrive_ctl_init alone (open loop the MPC has a growing mode: a
  * free run leaves the record after a few seconds whatever the last-bit differences).
  * Prints samples=N max_abs_error_nm=X mean_step_ns=Y; exit 0 when X is within the header's
- * tolerance_nm, 1 when not, 2 when the file cannot be read. The step time is the mean over all
- * samples (wall clock; the anchoring copies are inside the clock, a few ns).
+ * tolerance_nm, 1 when not, 2 when the file cannot be read. mean_step_ns: the mean over all
+ * samples of each step's wall clock (CLOCK_MONOTONIC around the call alone); a second line gives
+ * the median and p99 of the steps at MPC samples (the ones that solve the QP).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -158,6 +190,12 @@ static double *read_rows(const char *path, size_t *n_out, double *tol)
     return rows;
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
 int main(int argc, char **argv)
 {
     static seadrive_ctl_t ctl;
@@ -165,8 +203,8 @@ int main(int argc, char **argv)
     seadrive_ctl_out_t out;
     struct timespec t0, t1;
     double tol = -1.0, max_err = 0.0, ns;
-    double *rows, *torque;
-    size_t n = 0, k;
+    double *rows, *torque, *step_ns, total_ns;
+    size_t n = 0, k, n_mpc = 0;
     int free_run = argc == 3 && strcmp(argv[2], "--free") == 0;
 
     if (argc != 2 && !free_run) {
@@ -184,20 +222,31 @@ int main(int argc, char **argv)
         free(rows);
         return 2;
     }
+    step_ns = (double *)malloc((n / SEADRIVE_CTL_DECIMATION + 1) * sizeof(double));
+    if (step_ns == NULL) {
+        free(rows);
+        free(torque);
+        return 2;
+    }
     seadrive_ctl_init(&ctl);
-    clock_gettime(CLOCK_MONOTONIC, &t0);
+    total_ns = 0.0;
     for (k = 0; k < n; ++k) {
         const double *r = rows + k * NCOL;
+        double dt_ns;
         if (!free_run && k > 0 && k % SEADRIVE_CTL_DECIMATION == 0) {
             const double *p = rows + (k - 1) * NCOL;
             seadrive_ctl_anchor(&ctl, p + 1 + NIN + 2, p + 1 + NIN + 2 + NZ, p + 1 + NIN);
         }
 @INPUTS@
+        clock_gettime(CLOCK_MONOTONIC, &t0);
         seadrive_ctl_step(&ctl, &in, &out);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        dt_ns = (double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec);
+        total_ns += dt_ns;
+        if (k % SEADRIVE_CTL_DECIMATION == 0) step_ns[n_mpc++] = dt_ns;
         torque[2 * k] = out.torque_az_nm;
         torque[2 * k + 1] = out.torque_el_nm;
     }
-    clock_gettime(CLOCK_MONOTONIC, &t1);
     for (k = 0; k < n; ++k) {
         const double *r = rows + k * NCOL;
         double e0 = fabs(torque[2 * k] - r[1 + NIN]);
@@ -205,10 +254,14 @@ int main(int argc, char **argv)
         if (!(e0 <= max_err)) max_err = e0;  /* a NaN counts as an error */
         if (!(e1 <= max_err)) max_err = e1;
     }
-    ns = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (double)n;
+    ns = total_ns / (double)n;
+    qsort(step_ns, n_mpc, sizeof(double), cmp_double);
     printf("samples=%lu max_abs_error_nm=%.3g mean_step_ns=%.1f\n", (unsigned long)n, max_err, ns);
+    printf("mpc_samples=%lu median_mpc_step_ns=%.1f p99_mpc_step_ns=%.1f\n", (unsigned long)n_mpc,
+           step_ns[n_mpc / 2], step_ns[(size_t)(0.99 * (double)(n_mpc - 1))]);
     free(rows);
     free(torque);
+    free(step_ns);
     return max_err <= tol ? 0 : 1;
 }
 """
