@@ -263,7 +263,7 @@ def test_refusals_and_atomic_folder(tmp_path, tushev_path, monkeypatch, capsys):
     from seadrive import cli
     from seadrive.jobs import export as jx
 
-    for name in ("mpc", "nmpc", "cascade_nonsense"):
+    for name in ("nmpc", "cascade_nonsense"):  # the linear MPC is exported (tests/test_export_mpc.py)
         rc = cli.main(["export", str(tushev_path), "--controller", name, "--out", str(tmp_path / name), "-q"])
         err = capsys.readouterr().err.strip()
         assert rc == 2 and len(err.splitlines()) == 1 and "cannot be exported" in err

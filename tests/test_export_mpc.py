@@ -116,6 +116,17 @@ def test_mat_holds_the_qp_data_per_bucket(exported):
     assert np.array_equal(m["qp_az"]["P"][:, :, b], c.P) and np.array_equal(m["qp_az"]["A"][:, :, b], c.A)
     # the condensed Hessian is the QP's: symmetric positive definite
     assert np.allclose(c.P, c.P.T) and np.linalg.eigvalsh(c.P).min() > 0
+    # the prediction matrices predict the model's own recursion x+ = A x + B u + Bd d
+    mod = ctl._axis(0, key).m
+    rng = np.random.default_rng(0)
+    x0, u, dd = rng.normal(size=mod.A.shape[0]), rng.normal(size=ctl.N), rng.normal(size=ctl.N)
+    x, xs = x0, []
+    for k in range(ctl.N):
+        x = mod.A @ x + mod.B * u[k] + mod.Bd * dd[k]
+        xs.append(x)
+    q = m["qp_az"]
+    pred = q["Phi"][:, :, b] @ x0 + q["Gamma"][:, :, b] @ u + q["Gamma_d"][:, :, b] @ dd
+    assert np.allclose(pred, np.concatenate(xs), rtol=1e-9, atol=1e-12)
 
 
 def test_nmpc_is_refused_in_one_line_without_a_folder(tushev, tmp_path):

@@ -286,7 +286,12 @@ typedef struct {{
     double torque_el_nm;
 }} seadrive_ctl_out_t;
 
-/** Controller state, owned by the caller; set by seadrive_ctl_init only.
+""" + _h_state_and_api(ks, states, g)
+
+
+def _h_state_and_api(ks: KernelSource, states: str, g: str) -> str:
+    """The state struct and the two functions of the cascade's ``controller.h``."""
+    return f"""/** Controller state, owned by the caller; set by seadrive_ctl_init only.
  *
  * x (the state, SI):
 {states}
@@ -404,20 +409,8 @@ clean:
 """
 
 
-def replay_c(n_in: int = len(FIELDS)) -> str:
-    """``replay.c``: reads ``replay.csv`` (``#`` header lines, one with ``tolerance_nm =``; a
-    column-name line; rows ``t_s, inputs..., torque_az_nm, torque_el_nm``), steps the
-    controller over every row, prints ``samples=N max_abs_error_nm=X mean_step_ns=Y`` and
-    exits 1 when ``X`` exceeds the tolerance (2 on a malformed file).
-
-    Parameters
-    ----------
-    n_in
-        Number of controller inputs per row (the columns between ``t_s`` and the torques).
-    """
-    ys = "\n".join(f"        in.{cf} = r[{1 + i}];" for i, (_n, cf, _u, _d) in enumerate(FIELDS))
-    ncol = 1 + n_in + 2
-    return f"""/* replay.c: back-to-back test of the exported controller against the simulator.
+#: ``replay.c`` of the cascade export (``@NCOL@``: columns per row, ``@YS@``: the input assignments).
+_REPLAY_C = """/* replay.c: back-to-back test of the exported controller against the simulator.
  *
  * ./replay replay.csv   steps the controller over every row of the file (the inputs the
  * simulator's controller saw in one closed-loop run) and compares its torques with the
@@ -435,29 +428,29 @@ def replay_c(n_in: int = len(FIELDS)) -> str:
 
 #include "controller.h"
 
-#define NCOL {ncol}
+#define NCOL @NCOL@
 
 static int parse_row(char *line, double *r)
-{{
+{
     char *p = line;
     char *end;
     int i;
-    for (i = 0; i < NCOL; ++i) {{
+    for (i = 0; i < NCOL; ++i) {
         r[i] = strtod(p, &end);
         if (end == p) return 0;
         p = end;
         while (*p == ' ' || *p == '\\t') ++p;
-        if (i < NCOL - 1) {{
+        if (i < NCOL - 1) {
             if (*p != ',') return 0;
             ++p;
-        }}
-    }}
+        }
+    }
     while (*p == ' ' || *p == '\\t' || *p == '\\r' || *p == '\\n') ++p;
     return *p == '\\0';
-}}
+}
 
 int main(int argc, char **argv)
-{{
+{
     FILE *f;
     char line[4096];
     double tol = -1.0;
@@ -471,81 +464,97 @@ int main(int argc, char **argv)
     struct timespec t0, t1;
     double max_err = 0.0, ns;
 
-    if (argc != 2) {{
+    if (argc != 2) {
         fprintf(stderr, "usage: %s replay.csv\\n", argv[0]);
         return 2;
-    }}
+    }
     f = fopen(argv[1], "r");
-    if (f == NULL) {{
+    if (f == NULL) {
         perror(argv[1]);
         return 2;
-    }}
-    while (fgets(line, (int)sizeof line, f) != NULL) {{
-        if (line[0] == '#') {{
+    }
+    while (fgets(line, (int)sizeof line, f) != NULL) {
+        if (line[0] == '#') {
             const char *p = strstr(line, "tolerance_nm =");
             if (p != NULL) tol = strtod(p + strlen("tolerance_nm ="), NULL);
             continue;
-        }}
-        if (!header_seen) {{  /* the column names */
+        }
+        if (!header_seen) {  /* the column names */
             header_seen = 1;
             continue;
-        }}
-        if (n == cap) {{
+        }
+        if (n == cap) {
             double *grown;
             cap = cap ? 2 * cap : 4096;
             grown = (double *)realloc(rows, cap * NCOL * sizeof(double));
-            if (grown == NULL) {{
+            if (grown == NULL) {
                 fprintf(stderr, "%s: out of memory\\n", argv[1]);
                 free(rows);
                 fclose(f);
                 return 2;
-            }}
+            }
             rows = grown;
-        }}
-        if (!parse_row(line, rows + n * NCOL)) {{
+        }
+        if (!parse_row(line, rows + n * NCOL)) {
             fprintf(stderr, "%s: malformed row %lu (expected %d comma-separated numbers)\\n", argv[1],
                     (unsigned long)(n + 1), NCOL);
             free(rows);
             fclose(f);
             return 2;
-        }}
+        }
         ++n;
-    }}
+    }
     fclose(f);
-    if (n == 0 || !(tol >= 0.0)) {{
+    if (n == 0 || !(tol >= 0.0)) {
         fprintf(stderr, "%s: no rows, or no 'tolerance_nm =' in the header\\n", argv[1]);
         free(rows);
         return 2;
-    }}
+    }
     torque = (double *)malloc(2 * n * sizeof(double));
-    if (torque == NULL) {{
+    if (torque == NULL) {
         free(rows);
         return 2;
-    }}
+    }
     seadrive_ctl_init(&ctl);
     clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (k = 0; k < n; ++k) {{
+    for (k = 0; k < n; ++k) {
         const double *r = rows + k * NCOL;
-{ys}
+@YS@
         seadrive_ctl_step(&ctl, &in, &out);
         torque[2 * k] = out.torque_az_nm;
         torque[2 * k + 1] = out.torque_el_nm;
-    }}
+    }
     clock_gettime(CLOCK_MONOTONIC, &t1);
-    for (k = 0; k < n; ++k) {{
+    for (k = 0; k < n; ++k) {
         const double *r = rows + k * NCOL;
         double e0 = fabs(torque[2 * k] - r[NCOL - 2]);
         double e1 = fabs(torque[2 * k + 1] - r[NCOL - 1]);
         if (!(e0 <= max_err)) max_err = e0;  /* a NaN counts as an error */
         if (!(e1 <= max_err)) max_err = e1;
-    }}
+    }
     ns = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (double)n;
     printf("samples=%lu max_abs_error_nm=%.3g mean_step_ns=%.1f\\n", (unsigned long)n, max_err, ns);
     free(rows);
     free(torque);
     return max_err <= tol ? 0 : 1;
-}}
+}
 """
+
+
+def replay_c(n_in: int = len(FIELDS)) -> str:
+    """``replay.c``: reads ``replay.csv`` (``#`` header lines, one with ``tolerance_nm =``; a
+    column-name line; rows ``t_s, inputs..., torque_az_nm, torque_el_nm``), steps the
+    controller over every row, prints ``samples=N max_abs_error_nm=X mean_step_ns=Y`` and
+    exits 1 when ``X`` exceeds the tolerance (2 on a malformed file).
+
+    Parameters
+    ----------
+    n_in
+        Number of controller inputs per row (the columns between ``t_s`` and the torques).
+    """
+    ys = "\n".join(f"        in.{cf} = r[{1 + i}];" for i, (_n, cf, _u, _d) in enumerate(FIELDS))
+    ncol = 1 + n_in + 2
+    return _REPLAY_C.replace("@NCOL@", str(ncol)).replace("@YS@", ys)
 
 
 #: A two-function shim compiled beside ``controller.c`` for the software-in-the-loop run, so that

@@ -63,8 +63,8 @@ def _sources(ctl, design) -> tuple[dict[str, bytes], MpcShape, Any]:
         ks = cgen.kernel_source(fallback.symbolic(), prefix="sdc_")
     tables = qp_tables(ctl, schedule_keys(ctl, design))
     ctl.reset()  # OSQP's solver as a run starts: set up on the first bucket's matrices
-    if ctl._el_key0 < tables.keys[0] or ctl._el_key0 > tables.keys[-1]:
-        raise RuntimeError(f"mpc export: the first bucket {ctl._el_key0} lies outside the tabulated ones")
+    # the workspace holds the first bucket's data even when it is not tabulated (el0 = 0 below a
+    # [mount] range): the first MPC sample's bucket, clamped into the table, then differs and is written
     wh, wc = osqp_workspace(ctl.qp.solver)
     sh = MpcShape(ctl, tables, ks)
     vals = _table_values(ctl, design, tables, None if fallback is None else fallback.x0())

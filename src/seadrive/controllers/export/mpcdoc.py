@@ -11,7 +11,7 @@ import numpy as np
 
 from .cgen import FIELDS
 
-__all__ = ["mpc_document", "mpc_mat", "mpc_schedule_csv", "mpc_markdown"]
+__all__ = ["mpc_document", "mpc_mat", "mpc_schedule_csv", "mpc_markdown", "prediction_matrices"]
 
 
 def _settings(ctl, sh) -> dict[str, Any]:
@@ -71,16 +71,47 @@ def mpc_mat(ctl, design, sh, tables) -> dict[str, Any]:
             "model_A": np.stack([a.m.A for a in az], axis=-1), "model_B": np.stack([a.m.B for a in az], axis=-1),
             "s_x": np.stack([a.sx for a in az], axis=-1), "lq_gain": np.stack([a.k for a in az], axis=-1),
             "terminal_weight": np.stack([a.p_term for a in az], axis=-1),
+            **_predictions([a.m for a in az], sh.N),
         },
         "qp_el": {
             "P": ctl.qp.condensed(1, el).P, "A": ctl.qp.condensed(1, el).A, "model_A": el.m.A, "model_B": el.m.B,
-            "s_x": el.sx, "lq_gain": el.k, "terminal_weight": el.p_term,
+            "s_x": el.sx, "lq_gain": el.k, "terminal_weight": el.p_term, **_predictions([el.m], sh.N, stack=False),
         },
         "bounds_lo_offset": tables.lo, "bounds_hi_offset": tables.hi,
         "observer_M": np.stack([_dense(tables.obs, i, sh.nz) for i in range(len(keys))], axis=-1),
         "observer_M_columns": "[z (x_az, x_el, d_az, d_el); u_prev (2); friction model (2); encoder angles (2)]",
+        "prediction": "x_1..x_N = Phi x_0 + Gamma u_0..u_{N-1} + Gamma_d d_0..d_{N-1} (SI, k-major), per bucket "
+                      "in qp_az (last index) and in qp_el",
     }
     return doc
+
+
+def prediction_matrices(m, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Phi, Gamma, Gamma_d`` of ``x_1..x_N = Phi x_0 + Gamma u + Gamma_d d`` (SI, stacked
+    k-major) for the discrete model ``m`` (``A``, ``B``, ``Bd``) over ``N`` samples."""
+    n = m.A.shape[0]
+    phi = np.zeros((N * n, n))
+    gam = np.zeros((N * n, N))
+    gad = np.zeros((N * n, N))
+    ak = np.eye(n)
+    powers = [np.eye(n)]
+    for _ in range(N):
+        ak = m.A @ ak
+        powers.append(ak)
+    for k in range(N):
+        phi[k * n:(k + 1) * n] = powers[k + 1]
+        for j in range(k + 1):
+            gam[k * n:(k + 1) * n, j] = powers[k - j] @ m.B
+            gad[k * n:(k + 1) * n, j] = powers[k - j] @ m.Bd
+    return phi, gam, gad
+
+
+def _predictions(models: list, N: int, stack: bool = True) -> dict[str, np.ndarray]:
+    mats = [prediction_matrices(m, N) for m in models]
+    names = ("Phi", "Gamma", "Gamma_d")
+    if not stack:
+        return dict(zip(names, mats[0], strict=True))
+    return {nm: np.stack([mt[i] for mt in mats], axis=-1) for i, nm in enumerate(names)}
 
 
 def _dense(csr, i: int, nrow: int) -> np.ndarray:

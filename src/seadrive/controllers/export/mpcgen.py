@@ -80,6 +80,24 @@ def _h_cascade(fb: KernelSource | None) -> str:
 """
 
 
+def _h_io(fields: str) -> str:
+    """The input and output structs of ``controller.h``."""
+    return f"""/** The measurements and the reference at one sample (all finite). */
+typedef struct {{
+{fields}
+}} seadrive_ctl_in_t;
+
+/** The motor torque commands of one sample, already limited to +-SEADRIVE_CTL_TORQUE_MAX_*_NM. */
+typedef struct {{
+    /** torque_az_nm: azimuth motor torque command (N m) */
+    double torque_az_nm;
+    /** torque_el_nm: elevation motor torque command (N m) */
+    double torque_el_nm;
+}} seadrive_ctl_out_t;
+
+"""
+
+
 def mpc_controller_h(sh: MpcShape, *, design_name: str, title: str) -> str:
     """``controller.h`` of the MPC export: the same API as the cascade's (input, output and
     state structs, ``seadrive_ctl_init``, ``seadrive_ctl_step``)."""
@@ -130,20 +148,7 @@ extern "C" {{
 #define SEADRIVE_CTL_KEY_LO {sh.key_lo}
 #define SEADRIVE_CTL_KEY_HI {sh.key_hi}
 
-/** The measurements and the reference at one sample (all finite). */
-typedef struct {{
-{fields}
-}} seadrive_ctl_in_t;
-
-/** The motor torque commands of one sample, already limited to +-SEADRIVE_CTL_TORQUE_MAX_*_NM. */
-typedef struct {{
-    /** torque_az_nm: azimuth motor torque command (N m) */
-    double torque_az_nm;
-    /** torque_el_nm: elevation motor torque command (N m) */
-    double torque_el_nm;
-}} seadrive_ctl_out_t;
-
-""" + _h_state(sh, cascade) + """/** Reset to the initial state (before the first sample). */
+""" + _h_io(fields) + _h_state(sh, cascade) + """/** Reset to the initial state (before the first sample). */
 void seadrive_ctl_init(seadrive_ctl_t *s);
 
 /** Back-to-back tests only: set the observer state z (SEADRIVE_CTL_N_OBSERVER values, layout of
