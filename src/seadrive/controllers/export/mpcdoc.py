@@ -188,4 +188,11 @@ matrices), with the weights, horizon and limits.
 - build: {ver.get('c_build', 'not built')}
 - replay over the recorded run: {ver.get('c_replay', 'not run')} (tolerance {doc['replay']['tolerance_nm']:g} N m:
   OSQP's eps_abs on the scaled QP times the torque scale; see `replay.csv`'s header)
+
+Run open loop on recorded inputs the MPC (observer and feedback) has a growing mode (about
+tenfold per second): a last-bit difference leaves the record within seconds. `replay.csv`
+therefore also holds the controller's state after every sample (observer `z`, the last
+friction torque), and `./replay` sets the C's state to it before every MPC sample
+(`seadrive_ctl_anchor`, for back-to-back tests only; `./replay replay.csv --free` runs free).
+In a drive the loop is closed through the plant: `seadrive_ctl_anchor` is not called.
 """
