@@ -150,8 +150,20 @@ def osqp_sources() -> dict[str, bytes]:
     return out
 
 
-def c_array(ctype: str, name: str, values, fmt: str = "{!r}", per_line: int = 6) -> str:
-    """``const <ctype> <name>[n] = {...};`` of ``values`` (flattened; doubles as ``repr``: exact)."""
+def c_array(ctype: str, name: str, values, per_line: int = 6) -> str:
+    """``const <ctype> <name>[n] = {...};`` of ``values`` (flattened; doubles as ``repr``: exact).
+
+    Parameters
+    ----------
+    ctype
+        C element type (``double``, ``OSQPFloat``: written as ``repr``; else integers).
+    name
+        The array's name.
+    values
+        Array-like, flattened in C order.
+    per_line
+        Values per line.
+    """
     flat = np.asarray(values).ravel()
     if ctype in ("double", "OSQPFloat"):
         vals = [repr(float(v)) for v in flat]
@@ -175,15 +187,22 @@ class QpTables:
         Where the azimuth's ``P`` / ``A`` values go in OSQP's matrices (``Px_idx``, ``Ax_idx``).
     px, ax
         ``(n_keys, len(px_idx))``, ``(n_keys, len(ax_idx))``: the values per bucket.
-    g_ptr, g_col, g_val
-        Per axis: the map ``[now (angle, rate, accel), x0 / s_x, d (N+1), u_prev, 1] -> [q, b,
-        u_ff]`` in CSR form (pattern shared by the buckets), ``g_val`` ``(n_keys, nnz)``
-        (elevation: one bucket).
-    obs_ptr, obs_col, obs_val
-        The observer's one-product update matrix (both axes), CSR, values per bucket.
+    g
+        Per axis ``(ptr, col, val)``: the map ``[now (angle, rate, accel), x0 / s_x, d (N+1),
+        u_prev, 1] -> [q, b, u_ff]`` in CSR form (pattern shared by the buckets), ``val``
+        ``(n_keys, nnz)`` for the azimuth, ``(1, nnz)`` for the elevation.
+    obs
+        ``(ptr, col, val)``: the observer's one-product update matrix (both axes), CSR,
+        values per bucket.
     inv_sx, tm, lq
         Per bucket: ``1/s_x`` of both axes, the azimuth's tracking map ``(n+1, 4)`` and LQ
-        gain; the elevation's in ``tm_el``, ``lq_el``.
+        gain.
+    tm_el, lq_el
+        The elevation's tracking map and LQ gain.
+    lo, hi
+        Offsets of the lower and upper bounds from the finite side ``b`` (per row, both axes).
+    prediction
+        Per bucket: the azimuth's condensed ``P``, ``A`` and its full map ``G``.
     """
 
     keys: NDArray[np.int64]
@@ -253,6 +272,13 @@ def _collapsed_g(qp, G: NDArray, gidx: NDArray, i: int, n: int) -> NDArray:
 def qp_tables(ctl, keys: range) -> QpTables:
     """The per-bucket data of ``ctl`` (a :class:`~seadrive.controllers.mpc.linear.LinearMPC` in
     condensed form) for the azimuth buckets ``keys`` (the elevation's model is fixed).
+
+    Parameters
+    ----------
+    ctl
+        The controller.
+    keys
+        The elevation buckets (``round(el / el_step)``) to tabulate.
 
     Raises
     ------

@@ -33,6 +33,13 @@ def record_states(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArra
     observer state and the friction torque of the last MPC sample (N m), by stepping ``ctl``
     (reset) over the recorded inputs.
 
+    Parameters
+    ----------
+    ctl
+        The :class:`~seadrive.controllers.mpc.linear.LinearMPC` that made the record.
+    t, Y, U
+        Sample times (s), inputs ``(n, 11)``, torques ``(n, 2)`` (N m) of the record.
+
     Raises
     ------
     RuntimeError
@@ -61,7 +68,17 @@ def record_states(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArra
 
 def mpc_replay_csv(t, Y, U, S, *, tolerance_nm: float, header: list[str]) -> str:
     """``replay.csv`` of an MPC export: the cascade's columns, then the state after each sample
-    (``z_0..``, ``f_prev_az_nm``, ``f_prev_el_nm``); numbers as ``%.17g``."""
+    (``z_0..``, ``f_prev_az_nm``, ``f_prev_el_nm``); numbers as ``%.17g``.
+
+    Parameters
+    ----------
+    t, Y, U, S
+        Sample times (s), inputs ``(n, 11)``, torques ``(n, 2)`` (N m), states (:func:`record_states`).
+    tolerance_nm
+        The replay's tolerance (N m), written into the header.
+    header
+        Comment lines (without ``#``).
+    """
     nz = S.shape[1] - 2
     cols = (*COLUMNS, *(f"z_{i}" for i in range(nz)), "f_prev_az_nm", "f_prev_el_nm")
     buf = io.StringIO()
