@@ -376,8 +376,10 @@ class Study:
             raise DesignError(f"dt_s = {self.dt_s:g}: expected <= duration_s = {self.duration_s:g}")
         if self.duration_s / self.dt_s > 5e7:
             raise DesignError(f"duration_s/dt_s = {self.duration_s / self.dt_s:.3g} samples: expected <= 5e7")
-        if self.el_deg.start < -90 or self.el_deg.stop > 90:
-            raise DesignError("el_deg: expected elevations within [-90, 90] deg")
+        if self.el_deg.start < -90:
+            raise DesignError(f"el_deg.start = {self.el_deg.start:g}: expected an elevation >= -90 deg")
+        if self.el_deg.stop > 90:
+            raise DesignError(f"el_deg.stop = {self.el_deg.stop:g}: expected an elevation <= 90 deg")
 
     def los_az_deg(self) -> tuple[float, ...]:
         """Deck azimuths of the line of sight for the grid (deg)."""
