@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from .errors import DesignError
-from .fields import param
+from .fields import check_schedule_grid, param
 from .tuning import LqgSection
 
 __all__ = [
@@ -129,10 +129,7 @@ class CascadeSection:
     elevation: CascadeAxis = param(factory=CascadeAxis, doc="elevation loop targets")
 
     def _check(self) -> None:
-        if any(not 0 <= e <= 90 for e in self.el_grid_deg):
-            raise DesignError("el_grid_deg: expected elevations within [0, 90] deg")
-        if any(b <= a for a, b in zip(self.el_grid_deg, self.el_grid_deg[1:], strict=False)):
-            raise DesignError("el_grid_deg: expected strictly increasing elevations")
+        check_schedule_grid(self.el_grid_deg)
 
 
 @dataclass(frozen=True)

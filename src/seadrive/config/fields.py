@@ -110,3 +110,12 @@ def folder_name_problem(name: str) -> str | None:
     if len(name.encode("utf-8", "surrogatepass")) > 255:
         return "longer than 255 bytes"
     return None
+
+
+def check_schedule_grid(el_grid_deg: tuple[float, ...]) -> None:
+    """A controller's gain-schedule grid ``el_grid_deg`` (deg): elevations within [0, 90] deg,
+    strictly increasing; else :class:`DesignError` naming the key."""
+    if any(not 0 <= e <= 90 for e in el_grid_deg):
+        raise DesignError("el_grid_deg: expected elevations within [0, 90] deg")
+    if any(b <= a for a, b in zip(el_grid_deg, el_grid_deg[1:], strict=False)):
+        raise DesignError("el_grid_deg: expected strictly increasing elevations")

@@ -152,6 +152,17 @@ def _quantise(a: ca.SX, q: float) -> ca.SX:
     return q * ca.floor(a / q + 0.5)
 
 
+def _encoder_fifo(spec: LoopSpec, x: ca.SX, fifo: ca.SX, m: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The encoders at the state ``x``: the true angles, the quantised reading the controller
+    sees ``m`` samples late (from the delay line ``fifo``, two entries per sample) and the
+    delay line's next value."""
+    ang = spec.encoder(x)
+    reading = ca.vertcat(_quantise(ang[0], spec.encoder_step[0]), _quantise(ang[1], spec.encoder_step[1]))
+    if m > 0:
+        return ang, fifo[:2], ca.vertcat(fifo[2:], reading)
+    return ang, reading, ca.SX(0, 1)
+
+
 def _clip(u: ca.SX, lim: float) -> ca.SX:
     if not np.isfinite(lim):
         return u
@@ -177,14 +188,7 @@ def period_function(spec: LoopSpec) -> ca.Function:
     e = ca.SX.sym("e", spec.n_e)
     x, c, fifo = z[:nx], z[nx : nx + nc], z[nx + nc :]
     w0, w1, yext = e[:nw], e[nw : 2 * nw], e[2 * nw :]
-    ang = spec.encoder(x)
-    reading = ca.vertcat(_quantise(ang[0], spec.encoder_step[0]), _quantise(ang[1], spec.encoder_step[1]))
-    if m > 0:
-        seen = fifo[:2]
-        fifo_next = ca.vertcat(fifo[2:], reading)
-    else:
-        seen = reading
-        fifo_next = ca.SX(0, 1)
+    ang, seen, fifo_next = _encoder_fifo(spec, x, fifo, m)
     c_next, u_cmd = spec.ctrl(c, ca.vertcat(seen, yext))
     u = ca.vertcat(_clip(u_cmd[0], spec.torque_limit[0]), _clip(u_cmd[1], spec.torque_limit[1]))
     x_next = plant_period_function(spec)(x, u, w0, w1)

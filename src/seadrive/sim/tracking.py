@@ -46,8 +46,8 @@ from numpy.typing import NDArray
 from ..config.errors import DesignError
 from ..plant.camera import CameraSpec, camera_function, image_error, image_error_sx
 from .codegen import _compile_c, _ptr
-from .loop import LoopSpec, _clip, _quantise, plant_period_function
-from .rollout import Rollout
+from .loop import LoopSpec, _clip, _encoder_fifo, plant_period_function
+from .rollout import Rollout, _rollout_vm
 
 __all__ = ["COS_MIN", "DRIVE_CORRELATION_S", "TrackerLoop", "prior_ratio", "attitude_jacobian", "estimator_gains", "estimator_inputs", "outer_update_sx",
            "outer_update", "tracked_period_function", "tracked_rollout", "compile_tracked", "exogenous_matrix", "exo_views", "PythonTracker",
@@ -260,14 +260,7 @@ def tracked_period_function(spec: LoopSpec, tl: TrackerLoop) -> ca.Function:
     u_true = e[2 * nw + ny : 2 * nw + ny + 3]
     ex = e[2 * nw + ny + 3 : 2 * nw + ny + 7]
     jk = e[2 * nw + ny + 7 :]
-    ang = spec.encoder(x)
-    reading = ca.vertcat(_quantise(ang[0], spec.encoder_step[0]), _quantise(ang[1], spec.encoder_step[1]))
-    if m > 0:
-        seen = fifo[:2]
-        fifo_next = ca.vertcat(fifo[2:], reading)
-    else:
-        seen = reading
-        fifo_next = ca.SX(0, 1)
+    ang, seen, fifo_next = _encoder_fifo(spec, x, fifo, m)
     img = image_error_sx(ang[0], ang[1], u_true)
     q_next, meas, status = cf(q, img, ex)
     corr_next = outer_update_sx(corr, meas, status, ex, jk)
@@ -367,14 +360,7 @@ def tracked_rollout(spec: LoopSpec, tl: TrackerLoop, x0: NDArray[np.float64], c0
     Z = np.empty((n + 1, nz))
     Z[0] = z0
     E = np.hstack([W[:-1], W[1:], Y])
-    maps: dict[int, ca.Function] = {}
-    for i0 in range(0, n, chunk):
-        k = min(chunk, n - i0)
-        if k not in maps:
-            maps[k] = fn.mapaccum("roll", k)
-        zz, oo = maps[k](Z[i0], E[i0 : i0 + k].T)
-        Z[i0 + 1 : i0 + k + 1] = np.asarray(zz).T
-        OUT[i0 : i0 + k] = np.asarray(oo).T
+    _rollout_vm(fn, E, Z, OUT, chunk)
     ro = Rollout(t=np.arange(n) * spec.dt, x=Z[:n, :nx], c=Z[:n, nx : nx + nc], u=OUT[:, :2], u_cmd=OUT[:, 2:4],
                  x_end=Z[n, :nx].copy(), backend="vm")
     return ro, OUT[:, 4:]
