@@ -106,3 +106,20 @@ def test_grid_demand_draws_the_reference_figures():
         plt.close(f)
     with pytest.raises(ValueError, match="expected 'trackable' or one of"):
         dem.plot("az_jerk")
+
+
+def test_grid_map_outlines_exactly_the_cells_above_the_goal():
+    """The goal on a grid map is drawn as the outline of each cell above it (not a contour
+    interpolated between grid points): one red rectangle per such cell, spanning that cell."""
+    from matplotlib.patches import Rectangle
+
+    from seadrive.io.plots import grid_map
+
+    az, el = [0.0, 10.0, 20.0], [0.0, 30.0]
+    z = np.array([[1.0, 6.0, 2.0], [5.0, 7.5, np.nan]])  # 5.0 is at the goal, not above it
+    fig = grid_map(az, el, z, title="t", zlabel="z", contours=(5.0,))
+    rects = [p for p in fig.axes[0].patches if isinstance(p, Rectangle) and p.get_edgecolor()[:3] == (1.0, 0.0, 0.0)]
+    cells = sorted((round(r.get_x() + r.get_width() / 2, 9), round(r.get_y() + r.get_height() / 2, 9)) for r in rects)
+    assert cells == [(10.0, 0.0), (10.0, 30.0)]
+    assert all(math.isclose(r.get_width(), 10.0) and math.isclose(r.get_height(), 30.0) for r in rects)
+    plt.close(fig)

@@ -15,6 +15,7 @@ matplotlib.use("Agg")  # figures are files: no display, on any machine
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
 from numpy.typing import ArrayLike  # noqa: E402
 
 __all__ = [
@@ -91,18 +92,25 @@ def grid_map(
     if z.size <= 400:
         for i, e in enumerate(el):
             for j, a in enumerate(az):
-                if np.isfinite(z[i, j]):
-                    ax.text(a, e, fmt.format(z[i, j]), ha="center", va="center", fontsize=6, color="w")
+                if np.isfinite(z[i, j]):  # dark text on the bright end of the colour map
+                    light = pc.norm(z[i, j]) > 0.65
+                    ax.text(a, e, fmt.format(z[i, j]), ha="center", va="center", fontsize=6, color="k" if light else "w")
     if mask is not None:
         m = np.asarray(mask, bool)
         if m.any():
             ax.contourf(az, el, m.astype(float), levels=[0.5, 1.5], hatches=["//"], colors="none")
             ax.plot([], [], "s", mfc="none", mec="k", label=mask_label or "masked")
-            ax.legend(loc="upper right", fontsize=8)
-    for c in contours:
-        if np.nanmin(z) < c < np.nanmax(z):
-            cs = ax.contour(az, el, z, levels=[c], colors="r", linewidths=1.2)
-            ax.clabel(cs, fmt=lambda v: f"{v:g}", fontsize=8)
+    ex, ey = edges(az), edges(el)
+    for c in contours:  # the cells above the level outlined (not a contour interpolated between points)
+        above = np.isfinite(z) & (z > c)
+        if not above.any():
+            continue
+        for i, j in zip(*np.nonzero(above), strict=True):
+            ax.add_patch(Rectangle((ex[j], ey[i]), ex[j + 1] - ex[j], ey[i + 1] - ey[i], fill=False, ec="r", lw=1.4))
+        ax.plot([], [], "s", mfc="none", mec="r", label=f"above {c:g} ({int(above.sum())} of {above.size})")
+    if ax.get_legend_handles_labels()[0]:  # below the map, not over its cells
+        fig.subplots_adjust(bottom=0.2)
+        fig.legend(loc="lower center", fontsize=8, ncol=2, frameon=False)
     ax.set_xlabel(az_label)
     ax.set_ylabel(el_label)
     ax.set_title(title)
