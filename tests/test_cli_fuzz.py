@@ -337,7 +337,6 @@ COUPLED = {
 EDGE_KEYS = sorted(
     p for p in NUMBERS
     if p[0] in ("mount", "ship", "loads", "drive", "ins") and p not in COUPLED and "tube" not in p
-    and p[-1] != "inertia_el90_" and not (p[0] == "ship" and p[-1] == "latitude_deg")
 )
 
 

@@ -307,6 +307,15 @@ def test_seeds_are_64_bit_integers(tmp_path):
         refused(["disturbances", str(derived(tmp_path, "big", body)), "--dry-run"], key, "within 64 bits")
 
 
+def test_sweep_seeds_stay_64_bit(tmp_path):
+    body = f"[sea]\nseed = {2**63 - 2}\n[sweep]\nseeds = 3\n"
+    p = derived(tmp_path, "swseed", body, DESIGNS / "tushev2015_irregular.toml")
+    refused(["sweep", str(p), "--dry-run", "--out", str(tmp_path / "o")], str(p), "[sea] seed = 9223372036854775806",
+            "would use seed 9223372036854775808", "within 64 bits")
+    ok = derived(tmp_path, "swok", body.replace("seeds = 3", "seeds = 2"), DESIGNS / "tushev2015_irregular.toml")
+    assert run(["sweep", str(ok), "--dry-run", "--out", str(tmp_path / "o")])[0] == 0
+
+
 @pytest.mark.parametrize("stage", ["disturbances", "reference"])
 def test_a_non_finite_result_ends_the_command_naming_the_stage(tmp_path, monkeypatch, stage):
     """The guard at the end of each stage: a NaN in the result is exit 2, not a JSON of nulls."""

@@ -432,7 +432,19 @@ def _controllers_of(design: Design, job: str, controller: str | None) -> list[tu
     return []
 
 
-def check_inputs(design: Design, job: str, *, controller: str | None = None) -> None:
+def _check_sweep_seeds(design: Design, n_cases: int | None) -> None:
+    """The cases' seeds (``[sea] seed`` + round) stay 64-bit integers."""
+    sea = design.sea
+    if sea is None or sea.kind == "harmonic":
+        return
+    combos = max(1.0, sweep_size(design, None) / (design.sweep.seeds if design.sweep is not None else 4))
+    last = sea.seed + math.ceil(sweep_size(design, n_cases) / combos) - 1
+    if last > 2**63 - 1:
+        raise DesignError(f"{design.source}: [sea] seed = {sea.seed}: the sweep's last case would use seed {last}: "
+                          "expected seeds within 64 bits (a smaller [sea] seed or fewer [sweep] seeds)")
+
+
+def check_inputs(design: Design, job: str, *, controller: str | None = None, n_cases: int | None = None) -> None:
     """Every check ``job`` makes of its inputs before computing (see the module's docstring).
 
     Raises
@@ -443,6 +455,8 @@ def check_inputs(design: Design, job: str, *, controller: str | None = None) -> 
     _check_sea(design)
     if job == "reference" or (job in ("simulate", "simulate:compare", "mpc_timing")):
         _check_target(design)
+    if job == "sweep":
+        _check_sweep_seeds(design, n_cases)
     names = _controllers_of(design, job, controller)
     if names or job.startswith("simulate") or job == "mpc_timing":
         from ..plant.sensors import SensorSpec
@@ -483,7 +497,7 @@ def preflight(args: argparse.Namespace, plan: Sequence[tuple[Design, str]], *, i
     needs: list[Need] = []
     for design, job in plan:
         if inputs:
-            check_inputs(design, job, controller=controller)
+            check_inputs(design, job, controller=controller, n_cases=n_cases)
         needs += job_needs(design, job, controller=controller, workers=workers, n_cases=n_cases)
     if plan:
         check_resources(plan[0][0].source, needs, max_memory=getattr(args, "max_memory", None),
