@@ -425,3 +425,43 @@ def test_parameter_sources_follow_the_design_base_chain():
     assert rows["controller.cascade.observer"][3] and rows["controller.cascade.observer"][1] is False
     assert rows["controller.cascade.observer"][4] == "design file"  # set, uncommented, in the variant itself
     assert rows["ship.heading_deg"][4] == "default"
+
+
+def test_identified_values_beside_the_assumed_ones():
+    """A design that extends another gets a table of exactly the values it changes, each beside
+    its base's with the relative change: for the identified drive, every key its file sets
+    (outside [design]) whose value differs from tushev2015.toml's, and no other."""
+    import tomllib
+
+    from seadrive.report.sections import _base_changes_blocks
+
+    class Ctx:  # the two Context methods the block uses, returning their arguments
+        def __init__(self, design):
+            self.design = design
+
+        def table(self, head, rows, caption, **kw):
+            return head, rows, caption
+
+        def text(self, t):
+            return t
+
+    ident = Path("designs/tushev2015_identified.toml")
+    raw = tomllib.loads(ident.read_text())
+    base = tomllib.loads(Path("designs/tushev2015.toml").read_text())
+
+    def leaves(t, pre=""):
+        for k, v in t.items():
+            if isinstance(v, dict):
+                yield from leaves(v, f"{pre}{k}.")
+            else:
+                yield f"{pre}{k}", v
+
+    bl = dict(leaves(base))
+    expected = {k for k, v in leaves(raw) if not k.startswith("design.") and bl.get(k) != v}
+    [(head, rows, caption)] = _base_changes_blocks(Ctx(load_design(ident)))
+    assert head[1] == "base (tushev2015.toml)"
+    assert {r[0] for r in rows} == expected and len(expected) >= 13
+    ours = dict(leaves(raw))
+    for key, _b, _v, change, *_ in rows:  # the change from the exact values (3 digits shown)
+        assert float(change.rstrip(" %")) == pytest.approx(100 * (ours[key] - bl[key]) / bl[key], rel=5e-3)
+    assert _base_changes_blocks(Ctx(load_design("designs/tushev2015.toml"))) == []

@@ -52,7 +52,38 @@ def _design_section(ctx: Context) -> list[str]:
             cls="params",
         )
     )
+    blocks += _base_changes_blocks(ctx)
     return blocks
+
+
+def _base_changes_blocks(ctx: Context) -> list[str]:
+    """For a design that extends another (``[design] base``): the values it changes, beside the
+    base's (e.g. a drive identified from commissioning logs against the model assumed)."""
+    from ..config.loader import load_design, read_design_tables
+
+    d = ctx.design
+    if not Path(d.source).exists():
+        return []
+    files = read_design_tables(d.source)[1]  # this file, then its bases
+    if len(files) < 2:
+        return []
+    base = load_design(files[1])
+    name = files[1].name
+    ours = {k: (v, src) for k, v, _u, _doc, src in parameter_rows(d)}
+    rows = []
+    for key, bv, unit, doc, _src in parameter_rows(base):
+        if key.startswith("design.") or key not in ours or ours[key][0] == bv:
+            continue
+        v = ours[key][0]
+        num = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (v, bv))
+        change = f"{100 * (v - bv) / bv:+.3g} %" if num and bv != 0 else "—"
+        rows.append((key, _value_text(bv), _value_text(v), change, unit or "—", ours[key][1] or doc))
+    if not rows:
+        return [ctx.text(f"This design extends {name} and changes none of its values.")]
+    return [ctx.table(["key", f"base ({name})", "this design", "change", "unit", "source (this file's comment)"], rows,
+                      f"The values this design changes from its base file {name}, beside the base's "
+                      "(for an identified design: the identified values against the model assumed).",
+                      num_cols=(1, 2, 3))]
 
 
 @section("disturbances", "Disturbance torques from ship motion (the paper's study)", jobs=("disturbances",))
