@@ -44,7 +44,7 @@ def _resolve_name(design: Design, controller: str | None) -> str:
 
 def _refuse(design: Design, name: str) -> None:
     """DesignError (one line) for a controller the export cannot take, before any work."""
-    if name in ("cascade", "cascade_constant", "cascade_scheduled"):
+    if name in ("cascade", "cascade_constant", "cascade_scheduled", "lqg"):
         return
     if name == "nmpc":
         mpc = getattr(getattr(design, "controller", None), "mpc", None)
@@ -58,7 +58,7 @@ def _refuse(design: Design, name: str) -> None:
                           "(generated solver, observer, window, update) is not implemented; export the cascade "
                           "with --controller cascade")
     raise DesignError(f"{design.source}: controller {name!r} cannot be exported: expected cascade, "
-                      "cascade_constant or cascade_scheduled")
+                      "cascade_constant, cascade_scheduled or lqg")
 
 
 def check_target(folder: Path, force: bool) -> None:
@@ -108,7 +108,7 @@ def job_export(design: Design, folder: Path, *, controller: str | None = None, d
         The export folder (created; its parent must be writable).
     controller
         ``cascade`` (default: ``[controller] default``), ``cascade_constant``,
-        ``cascade_scheduled``; ``mpc`` and ``nmpc`` are refused with the reason.
+        ``cascade_scheduled``, ``lqg``; ``mpc`` and ``nmpc`` are refused with the reason.
     duration_s
         Length of the recorded run (s), default ``[simulation] duration_s``.
     force
@@ -221,8 +221,8 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="load and check the design and the output folder, then stop without computing")
     p.add_argument("--controller", metavar="NAME", default=None,
-                   help="cascade, cascade_constant or cascade_scheduled (default: [controller] default); mpc and "
-                        "nmpc are refused with the reason")
+                   help="cascade, cascade_constant, cascade_scheduled or lqg (default: [controller] default); mpc "
+                        "and nmpc are refused with the reason")
     p.add_argument("--duration", metavar="S", type=float, default=None,
                    help="length of the recorded closed-loop run in s (default: [simulation] duration_s)")
     p.set_defaults(func=cmd_export)

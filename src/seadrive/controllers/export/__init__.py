@@ -42,8 +42,9 @@ _REPLAY_LINE = re.compile(r"samples=(\d+) max_abs_error_nm=(\S+) mean_step_ns=(\
 def exportable(ctl) -> str | None:
     """``None`` when :func:`export_files` can export ``ctl``, else the reason it cannot (one line)."""
     from ..cascade.runtime import CascadeController
+    from ..lqg.runtime import LqgController
 
-    if isinstance(ctl, CascadeController):
+    if isinstance(ctl, CascadeController | LqgController):
         return None
     name = getattr(ctl, "name", type(ctl).__name__)
     if name == "nmpc":
@@ -52,7 +53,7 @@ def exportable(ctl) -> str | None:
     if name == "mpc":
         return ("the OSQP MPC's C export (generated solver, observer, window and update in C) is not "
                 "implemented yet: export the cascade with --controller cascade")
-    return f"controller {name!r} is not a cascade: only the cascade controllers can be exported"
+    return f"controller {name!r} is not a cascade or the LQG: only those can be exported"
 
 
 def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray[np.float64], *,
@@ -62,7 +63,8 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     Parameters
     ----------
     ctl
-        A synthesised :class:`seadrive.controllers.cascade.runtime.CascadeController`.
+        A synthesised :class:`seadrive.controllers.cascade.runtime.CascadeController` or
+        :class:`seadrive.controllers.lqg.runtime.LqgController` (its descriptions: :mod:`.lqg`).
     t, Y, U
         One closed-loop run of the simulator with ``ctl``: sample times (s), the controller's
         inputs ``(n, 11)`` and its torque commands ``(n, 2)`` (N m).
@@ -92,15 +94,19 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     if err > REPLAY_TOLERANCE_NM:
         raise RuntimeError(f"the recorded inputs do not reproduce the run's torques (max error {err:.3g} N m)")
     ks = cgen.kernel_source(fn)
-    names = tables.state_names(ctl)
-    title = f"{ctl.name} controller ({ctl.cascade.schedule} gains)"
+    kind = None
+    if ctl.name == "lqg":
+        from . import lqg as kind
+    meta = kind.c_meta(ctl) if kind is not None else {
+        "state_names": tables.state_names(ctl), "title": f"{ctl.name} controller ({ctl.cascade.schedule} gains)",
+        "delay_samples": tuple(ctl.m),
+        "source_note": "seadrive.controllers.cascade.runtime.CascadeController.symbolic() (the synthesised cascade of "
+                       "both axes),"}
     files: dict[str, bytes] = {}
-    files["controller.h"] = cgen.controller_h(ks, design_name=ctl.design.name, dt=ctl.dt, delay_samples=tuple(ctl.m),
-                                              torque_max=ctl.torque_max, state_names=names, title=title).encode()
-    files["controller.c"] = cgen.controller_c(
-        ks, design_name=ctl.design.name,
-        source_note="seadrive.controllers.cascade.runtime.CascadeController.symbolic() (the synthesised cascade of both axes),",
-    ).encode()
+    files["controller.h"] = cgen.controller_h(ks, design_name=ctl.design.name, dt=ctl.dt,
+                                              delay_samples=meta["delay_samples"], torque_max=ctl.torque_max,
+                                              state_names=meta["state_names"], title=meta["title"]).encode()
+    files["controller.c"] = cgen.controller_c(ks, design_name=ctl.design.name, source_note=meta["source_note"]).encode()
     files["Makefile"] = cgen.makefile().encode()
     files["replay.c"] = cgen.replay_c().encode()
     files["replay.csv"] = replay.replay_csv(
@@ -126,14 +132,20 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
                                    f"(tolerance {REPLAY_TOLERANCE_NM:g} N m)")
             verification["c_build"] = f"make with {' '.join(cgen.STRICT_CFLAGS)}: ok"
             verification["c_replay"] = res["line"]
+    extra = {"casadi_version": ca.__version__,
+             "replay": {"samples": int(t.size), "run": run_note, "tolerance_nm": REPLAY_TOLERANCE_NM},
+             "files": list(FILES)}
+    if kind is not None:  # the LQG's own tables, state spaces and prose (seadrive.controllers.export.lqg)
+        more, doc = kind.describe(ctl, verification, extra)
+        files.update(more)
+        files["controller.json"] = _json(doc)
+        return files, verification
     table = tables.schedule_table(ctl)
     spaces = mat.controller_state_spaces(ctl)
     plants = mat.plant_family(ctl.design, spaces["azimuth"]["el"])
     files["controller.mat"] = mat.mat_bytes(mat.mat_document(ctl, spaces, plants, {"schedule": table}))
     files["schedule.csv"] = tables.schedule_csv(table).encode()
-    extra = {"casadi_version": ca.__version__, "verification": verification,
-             "replay": {"samples": int(t.size), "run": run_note, "tolerance_nm": REPLAY_TOLERANCE_NM},
-             "files": list(FILES)}
+    extra = {"casadi_version": ca.__version__, "verification": verification, **extra}
     files["controller.json"] = _json(tables.controller_document(ctl, table, spaces, extra))
     files["EXPORT.md"] = tables.export_markdown(ctl, table, spaces, extra).encode()
     return files, verification

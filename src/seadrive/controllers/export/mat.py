@@ -91,34 +91,40 @@ def linear_controller(ctl, axis: str, el: float, az: float = 0.0):
         Discrete (``dt``), all controller states, inputs :data:`FULL_INPUTS` of the axis,
         output the axis' torque command (N m). Not minimal.
     """
-    import casadi as ca
-    import control
-
-    from ..base import N_Y, Y_LAYOUT
-
     if axis not in ("azimuth", "elevation"):
         raise ValueError(f"axis {axis!r}: expected 'azimuth' or 'elevation'")
     k = 0 if axis == "azimuth" else 1
     lin = _without_friction(ctl)
-    fn = lin.symbolic()
-    x = ca.SX.sym("x", lin.n_state)
-    y = ca.SX.sym("y", N_Y)
-    xn, u = fn(x, y)
-    idx = _y_index(k)
-    ys = ca.vertcat(*[y[i] for i in idx])
-    jac = ca.Function("lin", [x, y], [ca.jacobian(xn, x), ca.jacobian(xn, ys), ca.jacobian(u[k], x),
-                                      ca.jacobian(u[k], ys)])
     x0 = np.zeros(lin.n_state)
     x0[-1] = 1.0  # started
     # at rest: each axis' previous encoder angles hold its angle
     for j, ang in enumerate((az, el)):
         start = 0 if j == 0 else lin.n_axis[0]
         x0[start] = x0[start + 1] = ang
+    return jacobian_system(lin.symbolic(), k, x0, az, el, lin.dt)
+
+
+def jacobian_system(fn, k: int, x0: NDArray[np.float64], az: float, el: float, dt: float):
+    """The update ``fn = (x, y) -> (x_next, u)`` differentiated exactly (CasADi) at the state
+    ``x0`` and the measurement at rest at ``(az, el)`` (rad; encoder angles on the reference,
+    rates zero): ``control.StateSpace`` (period ``dt``, all states) from the :data:`FULL_INPUTS`
+    of axis ``k`` (0 azimuth, 1 elevation) to its torque ``u[k]`` (N m)."""
+    import casadi as ca
+    import control
+
+    from ..base import N_Y, Y_LAYOUT
+
+    x = ca.SX.sym("x", fn.size1_in(0))
+    y = ca.SX.sym("y", N_Y)
+    xn, u = fn(x, y)
+    ys = ca.vertcat(*[y[i] for i in _y_index(k)])
+    jac = ca.Function("lin", [x, y], [ca.jacobian(xn, x), ca.jacobian(xn, ys), ca.jacobian(u[k], x),
+                                      ca.jacobian(u[k], ys)])
     y0 = np.zeros(N_Y)
     y0[Y_LAYOUT.index("az")] = y0[Y_LAYOUT.index("ref_az")] = az
     y0[Y_LAYOUT.index("el")] = y0[Y_LAYOUT.index("ref_el")] = el
     a, b, c, d = (np.asarray(v, float) for v in jac(x0, y0))
-    return control.ss(a, b, c, d, lin.dt)
+    return control.ss(a, b, c, d, dt)
 
 
 def _without_friction(ctl):
@@ -210,6 +216,9 @@ def minimal_realization(sys, rtol: float = 1e-10):
        part, with its double pole at ``z = 1`` (two integrators) whose Krylov vectors are
        nearly parallel, is not truncated by a tolerance that cannot tell its directions apart.
 
+    When steps 2 and 3 remove nothing, the system of step 1 is returned as it is (a subset of
+    the original states, untransformed: the least rounding).
+
     Parameters
     ----------
     sys
@@ -228,6 +237,7 @@ def minimal_realization(sys, rtol: float = 1e-10):
     a, b, c, d = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     keep = _pattern_reduction(a, b, c)
     a, b, c = a[np.ix_(keep, keep)], b[keep], c[:, keep]
+    selected = control.ss(a, b, c, d, sys.dt, inputs=sys.input_labels, outputs=sys.output_labels)
     if a.shape[0]:  # diagonal balancing (a similarity): the states' scales differ by orders of magnitude
         _, (scale, _perm) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
         a = a * (1.0 / scale)[:, None] * scale[None, :]
@@ -252,6 +262,8 @@ def minimal_realization(sys, rtol: float = 1e-10):
     am = scipy.linalg.block_diag(*[p[0] for p in parts]) if parts else np.zeros((0, 0))
     bm = np.vstack([p[1] for p in parts])
     cm = np.hstack([p[2] for p in parts])
+    if am.shape[0] == selected.nstates:  # step 1 alone was minimal: its states, untransformed (no rounding)
+        return selected
     return control.ss(am, bm, cm, d, sys.dt, inputs=sys.input_labels, outputs=sys.output_labels)
 
 
@@ -320,16 +332,23 @@ def _resp(sys, z: complex) -> NDArray[np.complex128]:
     return c @ np.linalg.solve(z * np.eye(a.shape[0]) - a, b) + d
 
 
-def controller_state_spaces(ctl, *, markov_tol: float = 1e-12, frequency_tol: float = 1e-7) -> dict[str, Any]:
+def controller_state_spaces(ctl, *, markov_tol: float = 1e-12, frequency_tol: float = 1e-7,
+                            grids: dict[str, NDArray[np.float64]] | None = None, linearize=None) -> dict[str, Any]:
     """Per axis and schedule elevation the minimal ``feedback`` and ``full`` systems.
 
     Parameters
     ----------
     ctl
-        The :class:`~seadrive.controllers.cascade.runtime.CascadeController`.
+        The :class:`~seadrive.controllers.cascade.runtime.CascadeController` (or another
+        symbolic controller with ``linearize`` and ``grids``).
     markov_tol, frequency_tol
         Largest relative difference of the Markov parameters / the frequency response (above
         0.01 Hz) between a minimal system and the Jacobian system it came from.
+    grids
+        Per axis the elevations (rad); default the cascade's schedule grids.
+    linearize
+        ``linearize(ctl, axis, el)``: the Jacobian system of :func:`linear_controller`'s form;
+        default :func:`linear_controller`.
 
     Returns
     -------
@@ -346,13 +365,15 @@ def controller_state_spaces(ctl, *, markov_tol: float = 1e-12, frequency_tol: fl
         the reduction would not be exact.
     """
     out: dict[str, Any] = {}
-    for k, ad in enumerate(ctl.cascade.axes()):
-        axis = ad.axis
+    if grids is None:
+        grids = {ad.axis: np.asarray(ad.el, float) for ad in ctl.cascade.axes()}
+    lin = linear_controller if linearize is None else linearize
+    for k, axis in enumerate(("azimuth", "elevation")):
         tag = ("az", "el")[k]
         fb, fu = [], []
         worst_m = worst_f = 0.0
-        for el in np.asarray(ad.el, float):
-            raw = _named(linear_controller(ctl, axis, float(el)), [f"{tag}_{n}" for n in FULL_INPUTS],
+        for el in np.asarray(grids[axis], float):
+            raw = _named(lin(ctl, axis, float(el)), [f"{tag}_{n}" for n in FULL_INPUTS],
                          [f"torque_{tag}_nm"])
             pair = []
             for r in (raw[:, 0], raw):
@@ -365,7 +386,7 @@ def controller_state_spaces(ctl, *, markov_tol: float = 1e-12, frequency_tol: fl
                 pair.append(m)
             fb.append(pair[0])
             fu.append(pair[1])
-        out[axis] = {"el": np.asarray(ad.el, float), "feedback": fb, "full": fu,
+        out[axis] = {"el": np.asarray(grids[axis], float), "feedback": fb, "full": fu,
                      "orders": {"jacobian": ctl.n_state, "feedback": [s.nstates for s in fb],
                                 "full": [s.nstates for s in fu]},
                      "markov_error": worst_m, "frequency_error": worst_f}
@@ -416,7 +437,8 @@ def _ss_struct(systems: list, names_in: list[str], names_out: list[str]) -> dict
     }
 
 
-def mat_document(ctl, spaces: dict[str, Any], plants: dict[str, list], tables: dict[str, Any]) -> dict[str, Any]:
+def mat_document(ctl, spaces: dict[str, Any], plants: dict[str, list], tables: dict[str, Any], *,
+                 delay_samples: tuple[int, int] | None = None) -> dict[str, Any]:
     """The content of ``controller.mat`` (MATLAB structs and cell arrays, one cell per schedule
     elevation).
 
@@ -435,6 +457,8 @@ def mat_document(ctl, spaces: dict[str, Any], plants: dict[str, list], tables: d
         :func:`plant_family` on the same grid.
     tables
         ``{"schedule": seadrive.controllers.export.tables.schedule_table(ctl)}``.
+    delay_samples
+        Measurement delay per axis (samples); default the cascade's ``ctl.m``.
     """
     doc: dict[str, Any] = {"controller": {}, "plant": {}}
     for axis, sp in spaces.items():
@@ -454,7 +478,7 @@ def mat_document(ctl, spaces: dict[str, Any], plants: dict[str, list], tables: d
                        "columns": _cell(list(sched["columns"])),
                        "values": np.asarray(sched["rows"], float)}
     doc["Ts"] = float(ctl.dt)
-    doc["delay_samples"] = np.array(ctl.m, float)
+    doc["delay_samples"] = np.array(ctl.m if delay_samples is None else delay_samples, float)
     doc["torque_max_nm"] = np.array(ctl.torque_max, float)
     doc["definitions"] = {
         "feedback": "tau = G(z) th: encoder angle of the axis (rad, as read, delayed) -> torque command (N m), "
