@@ -30,15 +30,34 @@ pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is Non
                                 reason="needs a C compiler and make")
 
 N_DEFAULT = 120_000  # the default run: 60 s at 2 kHz
+DURATION_S = 2.0  # the export's own record here (the C does not depend on it)
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, tushev):
-    """The LQG exported over the design's default run (the export builds the C and replays it)."""
+    """The LQG exported with a short record (built and replayed by :func:`built`)."""
     from seadrive.jobs.export import job_export
 
     folder = tmp_path_factory.mktemp("export_lqg") / "tushev2015"
-    return job_export(tushev, folder, controller="lqg", quiet=True)
+    return job_export(tushev, folder, controller="lqg", duration_s=DURATION_S, quiet=True, check_c=False)
+
+
+@pytest.fixture(scope="module")
+def built(exported, tmp_path_factory):
+    """A copy of the export built with its own Makefile (the strict flags)."""
+    dst = tmp_path_factory.mktemp("build_lqg") / "build"
+    shutil.copytree(exported["folder"], dst)
+    r = subprocess.run(["make", "-s"], cwd=dst, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return dst
+
+
+@pytest.fixture(scope="module")
+def compiled(exported):
+    """The export's C as the simulator's controller (ctypes)."""
+    from seadrive.controllers.export.sil import ExportedController
+
+    return ExportedController(exported["folder"])
 
 
 def _replay(folder, csv="replay.csv"):
@@ -46,34 +65,47 @@ def _replay(folder, csv="replay.csv"):
     return r.returncode, dict(kv.split("=") for kv in r.stdout.split())
 
 
-def test_replay_of_the_default_run_and_can_fail(exported, tmp_path):
-    assert exported["verification"]["c_replay"].startswith(f"samples={N_DEFAULT} ")
-    dst = tmp_path / "build"
-    shutil.copytree(exported["folder"], dst)
-    r = subprocess.run(["make", "-s"], cwd=dst, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    rc, out = _replay(dst)
+def _default_record(design, ctl):
+    """The design's default run with the LQG (seadrive simulate's single run, 60 s): the
+    controller's inputs and torques at every drive sample, formed as ``seadrive export`` does."""
+    from seadrive.controllers.export import replay
+    from seadrive.sim.simulator import Simulator
+    from seadrive.world.targets import _single_target
+
+    sim = Simulator(design, ctl)
+    target, label = _single_target(design)
+    sc = sim.scenario(target, label=label)
+    res = sim.run(scenario=sc)
+    Y = replay.controller_inputs(np.column_stack([res.az, res.el]), sim.spec.encoder_step, sim.spec.delay_samples,
+                                 sc.y_ext)
+    return res.t, Y, np.ascontiguousarray(res.torque_cmd.T)
+
+
+def test_replay_of_the_default_run_and_can_fail(exported, built, tushev):
+    """The exported C over the default run's 120 000 samples: the simulator's torques to 1e-9 N m."""
+    from seadrive.controllers.export import replay
+
+    rc, out = _replay(built)  # the export's own (short) record
+    assert rc == 0 and int(out["samples"]) == int(round(DURATION_S * 2000))
+    t, Y, U = _default_record(tushev, exported["controller"])
+    assert t.size == N_DEFAULT
+    (built / "default.csv").write_text(replay.replay_csv(t, Y, U, tolerance_nm=1e-9, header=["the default run"]))
+    rc, out = _replay(built, "default.csv")
     assert rc == 0 and int(out["samples"]) == N_DEFAULT
     assert float(out["max_abs_error_nm"]) <= 1e-9
     # the check can fail: one recorded elevation torque moved by 1e-6 N m
-    lines = (dst / "replay.csv").read_text().splitlines()
-    assert "tolerance_nm = 1e-09" in "\n".join(ln for ln in lines if ln.startswith("#"))
-    k = next(i for i, ln in enumerate(lines) if not ln.startswith("#")) + 1 + N_DEFAULT // 3
-    cols = lines[k].split(",")
-    cols[-1] = repr(float(cols[-1]) + 1e-6)
-    lines[k] = ",".join(cols)
-    (dst / "bad.csv").write_text("\n".join(lines) + "\n")
-    rc, out = _replay(dst, "bad.csv")
+    U[N_DEFAULT // 3, 1] += 1e-6
+    (built / "bad.csv").write_text(replay.replay_csv(t, Y, U, tolerance_nm=1e-9, header=["one torque moved"]))
+    rc, out = _replay(built, "bad.csv")
     assert rc == 1 and float(out["max_abs_error_nm"]) == pytest.approx(1e-6, rel=1e-3)
 
 
-def test_c_equals_the_update_off_the_record(exported):
+def test_c_equals_the_update_off_the_record(exported, compiled):
     """Random inputs: torques beyond the limit, elevations between the grid points and beyond
     the grid (the schedule's interpolation and its held ends), reversing reference rates."""
-    from seadrive.controllers.export.sil import ExportedController
-
     ctl = exported["controller"]
-    c = ExportedController(exported["folder"])
+    c = compiled
+    c.reset()
     fn = ctl.symbolic()
     rng = np.random.default_rng(7)
     x = ctl.x0()
@@ -93,15 +125,18 @@ def test_c_equals_the_update_off_the_record(exported):
     assert saturated > 20
 
 
-def _numbers(table, tag, el):
-    """The numbers of axis ``tag`` at the measured elevation ``el`` (rad): schedule.csv
-    interpolated linearly, held at the ends (as EXPORT.md says)."""
-    cols = [i for i, c in enumerate(table["columns"]) if i > 0 and c.startswith(f"{tag}_")]  # 0: el_deg
+def _numbers(table, el):
+    """Every number of both axes at the measured elevations ``el`` (rad, one per sample):
+    schedule.csv interpolated linearly, held at the ends (as EXPORT.md says); ``(len(el),
+    columns - 1)``."""
     rows = np.asarray(table["rows"], float)
-    grid = np.radians(rows[:, 0])
     if rows.shape[0] == 1:
-        return rows[0, cols]
-    return np.array([np.interp(el, grid, rows[:, j]) for j in cols])
+        return np.repeat(rows[:1, 1:], len(el), axis=0)
+    grid = np.radians(rows[:, 0])
+    e = np.clip(el, grid[0], grid[-1])
+    i = np.clip(np.searchsorted(grid, e, side="right") - 1, 0, len(grid) - 2)
+    w = ((e - grid[i]) / (grid[i + 1] - grid[i]))[:, None]
+    return (rows[i, 1:] * (1 - w) + rows[i + 1, 1:] * w)
 
 
 def test_the_documented_equations_give_the_recorded_torques(exported):
@@ -125,6 +160,9 @@ def test_the_documented_equations_give_the_recorded_torques(exported):
     st = {}
     w_prev = w_dot = None
     n_check = 4000
+    numbers = _numbers(table, Y[:n_check, 1])
+    split = {tag: [i - 1 for i, c in enumerate(table["columns"]) if i > 0 and c.startswith(f"{tag}_")]
+             for tag in ("az", "el")}
     for k in range(n_check):
         y = Y[k]
         gyro = y[2:5]
@@ -135,7 +173,7 @@ def test_the_documented_equations_give_the_recorded_torques(exported):
         for i, (tag, axis) in enumerate((("az", "azimuth"), ("el", "elevation"))):
             mo = doc["models"][axis]
             n, m, na = mo["n_plant_states"], mo["delay_samples"], mo["n_estimator_states"]
-            v = _numbers(table, tag, y[1])
+            v = numbers[k, split[tag]]
             sizes = (na * na, na, na, na, n, 1, (n + 1) * 4, 1)
             aa, ba, cy, lk, kx, kz, tm, jn = np.split(v, np.cumsum(sizes)[:-1])
             aa, tm = aa.reshape(na, na), tm.reshape(n + 1, 4)
@@ -161,13 +199,12 @@ def test_the_documented_equations_give_the_recorded_torques(exported):
             assert abs(tau - U[k, i]) <= 1e-6, (k, tag, tau, U[k, i])
 
 
-def test_c_is_strict_c99_with_libm_only_and_no_globals(exported, tmp_path):
+def test_c_is_strict_c99_with_libm_only_and_no_globals(built):
+    """The Makefile's object (built with -Wconversion -Wshadow too): libm only, no globals."""
     from seadrive.controllers.export import cgen
 
-    obj = tmp_path / "controller.o"
-    r = subprocess.run(["gcc", *cgen.STRICT_CFLAGS, "-c", str(exported["folder"] / "controller.c"), "-o", str(obj)],
-                       capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
+    assert " ".join(cgen.STRICT_CFLAGS) in (built / "Makefile").read_text()
+    obj = built / "controller.o"
     syms = [ln.split() for ln in subprocess.run(["nm", str(obj)], capture_output=True, text=True,
                                                   check=True).stdout.splitlines()]
     undefined = {s[-1] for s in syms if s[0] == "U"}
@@ -177,13 +214,12 @@ def test_c_is_strict_c99_with_libm_only_and_no_globals(exported, tmp_path):
     assert {s for s, kind in defined.items() if kind == "T"} == {"seadrive_ctl_init", "seadrive_ctl_step"}
 
 
-def test_sil_closed_loop_equals_the_native_lqg(exported, tushev):
-    from seadrive.controllers.export.sil import ExportedController
+def test_sil_closed_loop_equals_the_native_lqg(exported, compiled, tushev):
     from seadrive.sim.simulator import Simulator
 
-    d = dataclasses.replace(tushev, simulation=dataclasses.replace(tushev.simulation, duration_s=1.5, settle_s=0.5))
+    d = dataclasses.replace(tushev, simulation=dataclasses.replace(tushev.simulation, duration_s=1.0, settle_s=0.3))
     native = Simulator(d, exported["controller"]).run()
-    sil = Simulator(d, ExportedController(exported["folder"], d)).run()
+    sil = Simulator(d, compiled).run()
     assert sil.info["backend"].startswith("python")
     for key in ("los", "azimuth", "elevation"):
         a, b = native.errors.stats[key], sil.errors.stats[key]

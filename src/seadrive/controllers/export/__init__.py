@@ -91,7 +91,7 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
         raise ValueError(why)
     fn = ctl.symbolic()
     err = replay.check_symbolic(fn, ctl.x0(), Y, U)
-    if err > REPLAY_TOLERANCE_NM:
+    if not err <= REPLAY_TOLERANCE_NM:
         raise RuntimeError(f"the recorded inputs do not reproduce the run's torques (max error {err:.3g} N m)")
     ks = cgen.kernel_source(fn)
     kind = None

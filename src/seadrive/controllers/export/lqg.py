@@ -197,15 +197,16 @@ def rest_state(ctl, az: float, el: float) -> NDArray[np.float64]:
     return x0
 
 
-def _without_friction(ctl):
-    """A shallow copy of the LQG whose update has no friction feed-forward (the cascade's option it uses)."""
+def _jacobian(ctl, k: int):
+    """:func:`.mat.jacobian_function` of axis ``k`` of the LQG's update without friction
+    feed-forward (a shallow copy with the cascade's option it uses off)."""
     c = copy.copy(ctl)
     c.cspec = dataclasses.replace(ctl.cspec, friction_feedforward=False)
     c._fn = None
-    return c
+    return mat.jacobian_function(c.symbolic(), k)
 
 
-def linear_controller(ctl, axis: str, el: float, az: float = 0.0):
+def linear_controller(ctl, axis: str, el: float, az: float = 0.0, *, _cache: dict | None = None):
     """The LQG's update differentiated at rest at ``(az, el)`` (rad), friction feed-forward off.
 
     Parameters
@@ -225,9 +226,11 @@ def linear_controller(ctl, axis: str, el: float, az: float = 0.0):
     """
     if axis not in ("azimuth", "elevation"):
         raise ValueError(f"axis {axis!r}: expected 'azimuth' or 'elevation'")
-    lin = _without_friction(ctl)
-    return mat.jacobian_system(lin.symbolic(), 0 if axis == "azimuth" else 1, rest_state(ctl, az, el), az, el,
-                               ctl.dt)
+    k = 0 if axis == "azimuth" else 1
+    cache = {} if _cache is None else _cache
+    if k not in cache:
+        cache[k] = _jacobian(ctl, k)
+    return mat.jacobian_system(cache[k], k, rest_state(ctl, az, el), az, el, ctl.dt)
 
 
 def grids(ctl) -> dict[str, NDArray[np.float64]]:
@@ -278,7 +281,9 @@ def describe(ctl, verification: dict[str, Any], extra: dict[str, Any]) -> tuple[
 
     table = schedule_table(ctl)
     g = grids(ctl)
-    spaces = mat.controller_state_spaces(ctl, grids=g, linearize=linear_controller)
+    cache: dict = {}  # one Jacobian function per axis for all the grid's elevations
+    spaces = mat.controller_state_spaces(ctl, grids=g, linearize=lambda c, axis, el: linear_controller(
+        c, axis, el, _cache=cache))
     margins = reported_margins(ctl, g)
     plants = mat.plant_family(ctl.design, g["azimuth"])
     doc = mat.mat_document(ctl, spaces, plants, {"schedule": table}, delay_samples=c_meta(ctl)["delay_samples"])

@@ -104,22 +104,32 @@ def linear_controller(ctl, axis: str, el: float, az: float = 0.0):
     return jacobian_system(lin.symbolic(), k, x0, az, el, lin.dt)
 
 
-def jacobian_system(fn, k: int, x0: NDArray[np.float64], az: float, el: float, dt: float):
-    """The update ``fn = (x, y) -> (x_next, u)`` differentiated exactly (CasADi) at the state
-    ``x0`` and the measurement at rest at ``(az, el)`` (rad; encoder angles on the reference,
-    rates zero): ``control.StateSpace`` (period ``dt``, all states) from the :data:`FULL_INPUTS`
-    of axis ``k`` (0 azimuth, 1 elevation) to its torque ``u[k]`` (N m)."""
+def jacobian_function(fn, k: int):
+    """``casadi.Function("lin", [x, y], [dx_next/dx, dx_next/dv, du_k/dx, du_k/dv])`` of the update
+    ``fn = (x, y) -> (x_next, u)``, ``v`` the :data:`FULL_INPUTS` of axis ``k``."""
     import casadi as ca
-    import control
 
-    from ..base import N_Y, Y_LAYOUT
+    from ..base import N_Y
 
     x = ca.SX.sym("x", fn.size1_in(0))
     y = ca.SX.sym("y", N_Y)
     xn, u = fn(x, y)
     ys = ca.vertcat(*[y[i] for i in _y_index(k)])
-    jac = ca.Function("lin", [x, y], [ca.jacobian(xn, x), ca.jacobian(xn, ys), ca.jacobian(u[k], x),
-                                      ca.jacobian(u[k], ys)])
+    return ca.Function("lin", [x, y], [ca.jacobian(xn, x), ca.jacobian(xn, ys), ca.jacobian(u[k], x),
+                                       ca.jacobian(u[k], ys)])
+
+
+def jacobian_system(fn, k: int, x0: NDArray[np.float64], az: float, el: float, dt: float):
+    """The update ``fn = (x, y) -> (x_next, u)`` differentiated exactly (CasADi) at the state
+    ``x0`` and the measurement at rest at ``(az, el)`` (rad; encoder angles on the reference,
+    rates zero): ``control.StateSpace`` (period ``dt``, all states) from the :data:`FULL_INPUTS`
+    of axis ``k`` (0 azimuth, 1 elevation) to its torque ``u[k]`` (N m). ``fn`` may also be
+    :func:`jacobian_function`'s result for axis ``k`` (built once for many operating points)."""
+    import control
+
+    from ..base import N_Y, Y_LAYOUT
+
+    jac = fn if fn.name() == "lin" else jacobian_function(fn, k)
     y0 = np.zeros(N_Y)
     y0[Y_LAYOUT.index("az")] = y0[Y_LAYOUT.index("ref_az")] = az
     y0[Y_LAYOUT.index("el")] = y0[Y_LAYOUT.index("ref_el")] = el

@@ -72,9 +72,23 @@ def check_symbolic(fn, x0: NDArray[np.float64], Y: NDArray[np.float64], U: NDArr
         The recorded inputs ``(n, 11)`` and torques ``(n, 2)`` (N m).
     """
     n = Y.shape[0]
-    roll = fn.mapaccum("replay", n)
-    _x, u = roll(np.asarray(x0, float), np.asarray(Y, float).T)
-    return float(np.max(np.abs(np.asarray(u, float).T - U))) if n else 0.0
+    if n == 0:
+        return 0.0
+    chunk = min(n, 10000)  # one mapaccum of a chunk, applied chunk by chunk: building one of 120 000 costs more
+    roll = fn.mapaccum("replay", chunk)
+    x = np.asarray(x0, float)
+    yt = np.asarray(Y, float).T
+    err = 0.0
+    for i in range(0, n, chunk):
+        yc = yt[:, i : i + chunk]
+        if yc.shape[1] < chunk:
+            roll = fn.mapaccum("replay", yc.shape[1])
+        xs, u = roll(x, yc)
+        x = np.asarray(xs, float)[:, -1]
+        e = float(np.max(np.abs(np.asarray(u, float).T - U[i : i + chunk])))
+        if not e <= err:  # a NaN is kept (and fails the caller's check)
+            err = e
+    return err
 
 
 def replay_csv(t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray[np.float64], *, tolerance_nm: float,
