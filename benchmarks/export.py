@@ -1,7 +1,10 @@
 """Benchmark: the exported C controller's step against the Python-side step it replaces.
 
-Target: the C step of the cascade (both axes) <= 1 us per sample on this machine, printed
-beside the Python-side ``CascadeController.step`` (ratio).
+Targets: the C step of the cascade (both axes) <= 1 us per sample on this machine, printed
+beside the Python-side ``CascadeController.step`` (ratio). The LQG's C step (both axes: the
+Kalman estimators with the delay line, the LQ feedback, the schedule's interpolation of every
+number in the measured elevation) is measured the same way, beside ``LqgController.step``
+(no target of its own).
 
 Equal work: both step the same controller over the same record (``replay.csv`` of a
 ``seadrive export``: the inputs of one closed-loop run, every drive sample), from the same
@@ -13,7 +16,11 @@ as its lower bound, the bare CasADi call ``fn(x, y)`` on a prepared vector. Medi
 ``--repeat`` runs. The SIL path (ctypes into the same C, what ``exported:DIR`` costs per sample
 in the simulator) is printed too. Both must agree: the C's torques equal Python's.
 
-    .venv/bin/python benchmarks/export.py [--dir EXPORT] [--duration 60] [--repeat 5] [--json]
+``run()`` (the runner's contract, ``benchmarks/run.py``): both controllers over the design's
+default run (``quick``: a 5 s record, fewer repeats).
+
+    .venv/bin/python benchmarks/export.py [--controller cascade|lqg|both] [--dir EXPORT] [--duration 60]
+                                          [--repeat 5] [--json]
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _common import entry
 from seadrive.config import load_design
 from seadrive.controllers.base import Measurement
 from seadrive.controllers.export import cgen, replay
@@ -112,9 +120,9 @@ def c_times(folder: Path, repeat: int) -> dict:
             "wall_ns_all": walls, "replay": line}
 
 
-def python_times(design, Y: np.ndarray, repeat: int, n_max: int) -> dict:
+def python_times(design, Y: np.ndarray, repeat: int, n_max: int, controller: str = "cascade") -> dict:
     """Median us per ``step(Measurement)`` and per bare CasADi call over the first ``n_max`` rows."""
-    ctl = cached_controller(design, "cascade")
+    ctl = cached_controller(design, controller)
     fn = ctl.symbolic()
     Y = Y[:n_max]
     meas = [Measurement(k * ctl.dt, y[0:2].copy(), y[2:5].copy(), y[5:7].copy(), y[7:9].copy(), y[9:11].copy())
@@ -150,8 +158,68 @@ def sil_times(folder: Path, Y: np.ndarray, repeat: int, n_max: int) -> dict:
     return {"step_us": statistics.median(out), "u": np.array(u)}
 
 
+def measure(design, controller: str, *, folder: Path | None = None, duration: float | None = None, repeat: int = 5,
+            python_samples: int = 40000) -> dict:
+    """Export ``controller`` (or take the export in ``folder``) and time its C, Python and SIL steps."""
+    with tempfile.TemporaryDirectory() as tmp:
+        if folder is None:
+            folder = Path(tmp) / "export"
+            job_export(design, folder, controller=controller, duration_s=duration, quiet=True)
+        _tol, _t, Y, U = replay.read_replay(folder / "replay.csv")
+        c = c_times(folder, repeat)
+        py = python_times(design, Y, max(1, repeat // 2), python_samples, controller)
+        sil = sil_times(folder, Y, max(1, repeat // 2), python_samples)
+    n = py["samples"]
+    return {
+        "controller": controller, "samples_c": c["samples"], "c_step_ns_wall": c["wall_ns"],
+        "c_step_ns_cpu": c["cpu_ns"], "python_step_us": py["step_us"], "python_step_cpu_us": py["step_cpu_us"],
+        "casadi_call_us": py["bare_us"], "sil_ctypes_step_us": sil["step_us"],
+        "ratio_python_over_c": py["step_us"] * 1e3 / c["wall_ns"],
+        "ratio_casadi_call_over_c": py["bare_us"] * 1e3 / c["wall_ns"],
+        "python_vs_record_max_nm": float(np.max(np.abs(py["u"] - U[:n]))),
+        "sil_vs_record_max_nm": float(np.max(np.abs(sil["u"] - U[:n]))), "python_samples": n,
+        "replay": c["replay"], "load_1min": os.getloadavg()[0],
+        "target_c_step_ns": 1000.0 if controller == "cascade" else None,
+    }
+
+
+def run(quick: bool = False) -> list[dict]:
+    """The benchmark's entries (``benchmarks/_common.py``): per controller the C step and the
+    Python step over the C step."""
+    design = load_design(ROOT / "designs" / "tushev2015.toml")
+    out = []
+    for controller in ("cascade", "lqg"):
+        r = measure(design, controller, duration=5.0 if quick else None, repeat=3 if quick else 5,
+                    python_samples=4000 if quick else 40000)
+        details = {k: v for k, v in r.items() if k not in ("controller",)}
+        out.append(entry(f"c_step_{controller}_ns", f"exported {controller} of tushev2015, C step of both axes (-O2, "
+                         f"{r['samples_c']} samples of the {'5 s' if quick else 'default'} run)", r["c_step_ns_wall"], "ns",
+                         target=("<=", 1000.0) if controller == "cascade" else None, details=details))
+        out.append(entry(f"python_over_c_{controller}", f"{controller}: Python step(Measurement) / C step",
+                         r["ratio_python_over_c"], "x", kind="ratio",
+                         equal_work="the same controller update over the same recorded inputs from the same state; "
+                                    "torques equal (max differences in details)",
+                         differs="Python timed on the first python_samples rows (per-sample time), C on all"))
+    return out
+
+
+def _print(design, r: dict) -> None:
+    tgt = r["target_c_step_ns"]
+    met = "" if tgt is None else f"   (target <= {tgt:g} ns: {'met' if r['c_step_ns_wall'] <= tgt else 'NOT met'})"
+    print(f"exported {r['controller']} of {design.name}, both axes, {r['samples_c']} samples "
+          f"(load {r['load_1min']:.1f}):")
+    print(f"  C step (export's -O2)      {r['c_step_ns_wall']:8.1f} ns wall, {r['c_step_ns_cpu']:.1f} ns CPU{met}")
+    print(f"  Python step(Measurement)   {1e3 * r['python_step_us']:8.0f} ns  ({r['ratio_python_over_c']:.0f}x the C "
+          "step)")
+    print(f"  bare CasADi call fn(x, y)  {1e3 * r['casadi_call_us']:8.0f} ns  ({r['ratio_casadi_call_over_c']:.0f}x)")
+    print(f"  SIL step through ctypes    {1e3 * r['sil_ctypes_step_us']:8.0f} ns")
+    print(f"  agreement with the record: Python {r['python_vs_record_max_nm']:.3g} N m, SIL "
+          f"{r['sil_vs_record_max_nm']:.3g} N m; {r['replay']}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--controller", choices=("cascade", "lqg", "both"), default="both")
     ap.add_argument("--dir", type=Path, default=None, help="an existing export folder (default: export now)")
     ap.add_argument("--design", default=str(ROOT / "designs" / "tushev2015.toml"))
     ap.add_argument("--duration", type=float, default=None, help="record length in s (default the design's)")
@@ -162,36 +230,16 @@ def main() -> None:
     a = ap.parse_args()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     design = load_design(a.design)
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = a.dir
-        if folder is None:
-            folder = Path(tmp) / "export"
-            job_export(design, folder, duration_s=a.duration, quiet=True)
-        _tol, _t, Y, U = replay.read_replay(folder / "replay.csv")
-        c = c_times(folder, a.repeat)
-        py = python_times(design, Y, max(1, a.repeat // 2), a.python_samples)
-        sil = sil_times(folder, Y, max(1, a.repeat // 2), a.python_samples)
-    n = py["samples"]
-    agree = float(np.max(np.abs(py["u"] - U[:n])))
-    agree_sil = float(np.max(np.abs(sil["u"] - U[:n])))
-    res = {
-        "samples_c": c["samples"], "c_step_ns_wall": c["wall_ns"], "c_step_ns_cpu": c["cpu_ns"],
-        "python_step_us": py["step_us"], "python_step_cpu_us": py["step_cpu_us"], "casadi_call_us": py["bare_us"],
-        "sil_ctypes_step_us": sil["step_us"], "ratio_python_over_c": py["step_us"] * 1e3 / c["wall_ns"],
-        "ratio_casadi_call_over_c": py["bare_us"] * 1e3 / c["wall_ns"], "python_vs_record_max_nm": agree,
-        "sil_vs_record_max_nm": agree_sil, "replay": c["replay"], "load_1min": os.getloadavg()[0],
-        "target_c_step_ns": 1000.0,
-    }
+    names = ("cascade", "lqg") if a.controller == "both" else (a.controller,)
+    if a.dir is not None and len(names) > 1:
+        ap.error("--dir takes one export: pass --controller cascade or lqg")
+    res = [measure(design, c, folder=a.dir, duration=a.duration, repeat=a.repeat, python_samples=a.python_samples)
+           for c in names]
     if a.json:
         print(json.dumps(res, indent=1))
         return
-    print(f"exported cascade of {design.name}, both axes, {c['samples']} samples (load {res['load_1min']:.1f}):")
-    print(f"  C step (export's -O2)      {c['wall_ns']:8.1f} ns wall, {c['cpu_ns']:.1f} ns CPU   (target <= 1000 ns: "
-          f"{'met' if c['wall_ns'] <= 1000 else 'NOT met'})")
-    print(f"  Python step(Measurement)   {1e3 * py['step_us']:8.0f} ns  ({res['ratio_python_over_c']:.0f}x the C step)")
-    print(f"  bare CasADi call fn(x, y)  {1e3 * py['bare_us']:8.0f} ns  ({res['ratio_casadi_call_over_c']:.0f}x)")
-    print(f"  SIL step through ctypes    {1e3 * sil['step_us']:8.0f} ns")
-    print(f"  agreement with the record: Python {agree:.3g} N m, SIL {agree_sil:.3g} N m; {c['replay']}")
+    for r in res:
+        _print(design, r)
 
 
 if __name__ == "__main__":

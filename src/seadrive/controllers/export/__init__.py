@@ -97,11 +97,7 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     kind = None
     if ctl.name == "lqg":
         from . import lqg as kind
-    meta = kind.c_meta(ctl) if kind is not None else {
-        "state_names": tables.state_names(ctl), "title": f"{ctl.name} controller ({ctl.cascade.schedule} gains)",
-        "delay_samples": tuple(ctl.m),
-        "source_note": "seadrive.controllers.cascade.runtime.CascadeController.symbolic() (the synthesised cascade of "
-                       "both axes),"}
+    meta = kind.c_meta(ctl) if kind is not None else _cascade_meta(ctl)
     files: dict[str, bytes] = {}
     files["controller.h"] = cgen.controller_h(ks, design_name=ctl.design.name, dt=ctl.dt,
                                               delay_samples=meta["delay_samples"], torque_max=ctl.torque_max,
@@ -149,6 +145,14 @@ def export_files(ctl, t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray
     files["controller.json"] = _json(tables.controller_document(ctl, table, spaces, extra))
     files["EXPORT.md"] = tables.export_markdown(ctl, table, spaces, extra).encode()
     return files, verification
+
+
+def _cascade_meta(ctl) -> dict[str, Any]:
+    """What :mod:`.cgen` needs beside the cascade's update (as :func:`.lqg.c_meta` for the LQG)."""
+    return {"state_names": tables.state_names(ctl), "title": f"{ctl.name} controller ({ctl.cascade.schedule} gains)",
+            "delay_samples": tuple(ctl.m),
+            "source_note": "seadrive.controllers.cascade.runtime.CascadeController.symbolic() (the synthesised cascade "
+                           "of both axes),"}
 
 
 def _json(doc: dict[str, Any]) -> bytes:

@@ -298,10 +298,12 @@ def describe(ctl, verification: dict[str, Any], extra: dict[str, Any]) -> tuple[
     doc["definitions"]["schedule"] = ("values: one row per schedule elevation, the numbers of columns (units in "
                                       "units), linearly interpolated in the measured elevation, held at the ends")
     extra = {**extra, "verification": verification}
-    jdoc = lqg_doc.controller_document(ctl, table, spaces, margins, extra)
+    meta = c_meta(ctl)
+    jdoc = lqg_doc.controller_document(ctl, table, spaces, margins, extra, meta=meta,
+                                       states=[estimator_states(ctl, k) for k in range(2)])
     files = {
         "controller.mat": mat.mat_bytes(doc),
         "schedule.csv": tables.schedule_csv(table).encode(),
-        "EXPORT.md": lqg_doc.export_markdown(ctl, table, spaces, margins, extra).encode(),
+        "EXPORT.md": lqg_doc.export_markdown(ctl, table, spaces, margins, extra, meta=meta).encode(),
     }
     return files, jdoc

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .cgen import FIELDS
+from .tables import interface_sections
 
 __all__ = ["controller_document", "export_markdown"]
 
@@ -47,7 +48,7 @@ def _friction(ctl) -> dict[str, Any]:
 
 
 def controller_document(ctl, table: dict[str, Any], spaces: dict[str, Any], margins: dict[str, list],
-                        extra: dict[str, Any]) -> dict[str, Any]:
+                        extra: dict[str, Any], *, meta: dict[str, Any], states: list[list[tuple]]) -> dict[str, Any]:
     """``controller.json``: the LQG, machine-readable (everything ``EXPORT.md`` says).
 
     Parameters
@@ -62,16 +63,18 @@ def controller_document(ctl, table: dict[str, Any], spaces: dict[str, Any], marg
         :func:`seadrive.controllers.export.lqg.reported_margins`.
     extra
         Further top-level entries (verification, replay, versions).
+    meta
+        :func:`seadrive.controllers.export.lqg.c_meta`.
+    states
+        Per axis :func:`seadrive.controllers.export.lqg.estimator_states`.
     """
-    from .lqg import c_meta, estimator_states, state_names
-
     cs = ctl.cspec
     models = {}
     for k, lst in enumerate(ctl.lqg.axes()):
         a = lst[0]
         models[a.axis] = {
             "n_plant_states": a.n, "delay_samples": a.delay_samples, "n_estimator_states": int(a.aa.shape[0]),
-            "estimator_states": [{"label": lab, "meaning": doc} for lab, _d, doc in estimator_states(ctl, k)],
+            "estimator_states": [{"label": lab, "meaning": doc} for lab, _d, doc in states[k]],
             "c_angle": a.c_angle.tolist(), "designs": len(lst),
             "schedule": "interpolated in the measured elevation" if len(lst) > 1 else "one design (constant)",
         }
@@ -81,14 +84,14 @@ def controller_document(ctl, table: dict[str, Any], spaces: dict[str, Any], marg
         "controller": ctl.name,
         "schedule": ctl.lqg.schedule,
         "sample_time_s": ctl.dt,
-        "delay_samples": list(c_meta(ctl)["delay_samples"]),
+        "delay_samples": list(meta["delay_samples"]),
         "torque_max_nm": list(ctl.torque_max),
         "discretisation": "the plant model zero-order-hold at the drive rate (current loop included), the "
                           "encoder delay as a delay line of m samples in the estimator's model, the integrator "
                           "forward Euler z+ = z + T e; Kalman and LQ gains from the discrete Riccati equations",
         "inputs": [{"name": n, "c_field": cf, "unit": u, "description": d} for n, cf, u, d in FIELDS],
         "outputs": [{"name": "torque_az_nm", "unit": "N m"}, {"name": "torque_el_nm", "unit": "N m"}],
-        "state": state_names(ctl),
+        "state": list(meta["state_names"]),
         "equations": list(EQUATIONS),
         "models": models,
         "weights": dataclasses.asdict(ctl.spec),
@@ -121,21 +124,49 @@ def _margin_lines(margins: dict[str, list]) -> list[str]:
     return lines
 
 
+def _linear_sections(m_az: int, spaces: dict[str, Any], margins: dict[str, list]) -> list[str]:
+    """``EXPORT.md``: the discretisation, the state spaces and the margins."""
+    lines = [
+        "## Discretisation and synthesis",
+        "",
+        "The plant model (rigid or two-mass, the current loop's torque state, J_az of the elevation) is the "
+        f"zero-order-hold discretisation at T; the measurement delay ({m_az} sample(s)) is a delay line in the "
+        "estimator's model; the integrator is `z+ = z + T e`. The Kalman gain (current form) comes from the "
+        "filtering DARE with the process noise `torque_noise_nm` on the torque and `disturbance_rate_nm_s T` on "
+        "`d` per sample and the encoder's noise; the LQ gain from the regulator DARE with Bryson weights "
+        "(`controller.json` weights). Nothing continuous is sampled at run time.",
+        "",
+        "## The linear state spaces (`controller.mat`) and the margins at the plant input",
+        "",
+        "`controller.<axis>.feedback`: `tau = G(z) th`, the encoder angle (rad) to the torque (N m), the update "
+        "differentiated at rest at each grid elevation (the estimate on the tracking state of the angle; "
+        "`el_deg`); the loop broken at the plant input is `L = -G P` with `plant.<axis>` (torque command -> "
+        "measured angle). `full`: inputs angle, reference angle, rate, acceleration, gyro p, q, r (the "
+        "elevation axis' gyro projection at azimuth 0). Friction feed-forward and torque limit are not in them. "
+        "Each is an exact minimal realisation of the Jacobian (Markov parameters to 1e-12, frequency response "
+        "above 0.01 Hz to 1e-7).",
+    ]
+    for axis, s in spaces.items():
+        lines.append(f"- {axis}: feedback orders {sorted(set(s['orders']['feedback']))}, full orders "
+                     f"{sorted(set(s['orders']['full']))} (from {s['orders']['jacobian']} states).")
+    lines += ["", "The margins the synthesis reports (`controller.json` margins_at_plant_input; "
+              "`controller.mat` margins_at_plant_input):", "", *_margin_lines(margins)]
+    return lines
+
+
 def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any], margins: dict[str, list],
-                    extra: dict[str, Any]) -> str:
+                    extra: dict[str, Any], *, meta: dict[str, Any]) -> str:
     """``EXPORT.md`` of the LQG: block diagram, difference equations, call sequence,
     discretisation, what the caller must provide, the margins and what was verified.
 
     Parameters
     ----------
-    ctl, table, spaces, margins, extra
+    ctl, table, spaces, margins, extra, meta
         As for :func:`controller_document`.
     """
-    from .lqg import c_meta
-
     sp, cs = ctl.spec, ctl.cspec
     dt = ctl.dt
-    m_az, m_el = c_meta(ctl)["delay_samples"]
+    m_az, m_el = meta["delay_samples"]
     n_az, n_el = (lst[0].n for lst in ctl.lqg.axes())
     ver = extra.get("verification", {})
     lines = [
@@ -150,50 +181,12 @@ def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any], margins:
         f"{len(table['el_deg'])} grid point(s) ({table['el_deg'][0]:g} to {table['el_deg'][-1]:g} deg); the "
         "elevation axis has one design.",
         "",
-        "## Files",
-        "",
-        "| file | what |",
-        "| --- | --- |",
-        "| `controller.h`, `controller.c` | the controller, C99, `<math.h>` only, no heap, no globals |",
-        "| `Makefile` | `make` builds `libseadrive_ctl.a` and `replay` (`-std=c99 -pedantic -Wall -Wextra "
-        "-Werror -O2 -Wconversion -Wshadow`); `make check` runs the replay |",
-        "| `replay.csv`, `replay.c` | one closed-loop run of the simulator, every sample: the controller's inputs "
-        "and the torques; `./replay replay.csv` prints `samples=N max_abs_error_nm=X mean_step_ns=Y`, exit 0 "
-        "when X is within the header's `tolerance_nm` |",
-        "| `controller.mat` | per axis and grid elevation the minimal linear controller (`feedback`: angle -> "
-        "torque; `full`: every linear input), the plant family, the schedule, the margins at the plant input |",
-        "| `schedule.csv`, `controller.json` | every number of the update per schedule elevation, units in the "
-        "column names; everything here, machine-readable |",
-        "",
-        "## Call sequence",
-        "",
-        "```c",
-        '#include "controller.h"',
-        "seadrive_ctl_t ctl;            /* caller-owned state, no heap */",
-        "seadrive_ctl_in_t in;",
-        "seadrive_ctl_out_t out;",
-        "seadrive_ctl_init(&ctl);       /* once before the first sample, and to restart */",
-        "for (;;) {                     /* every T */",
-        "    /* fill in: encoder angles, gyro rates, reference angle/rate/acceleration */",
-        "    seadrive_ctl_step(&ctl, &in, &out);",
-        "    /* apply out.torque_az_nm, out.torque_el_nm (already limited) */",
-        "}",
-        "```",
-        "",
-        "## What the caller must provide, every sample (SI, all finite)",
-        "",
-        "| field | unit | meaning |",
-        "| --- | --- | --- |",
-    ]
-    lines += [f"| `{cf}` | {u} | {d} |" for _n, cf, u, d in FIELDS]
-    lines += [
-        "",
-        "Frames: deck azimuth from the bow, clockwise towards starboard; elevation above the deck plane; body "
-        "rates in the ship frame (x bow, y starboard, z down). The encoder angles are the load-side readings as "
-        f"they arrive, {m_az} sample(s) old: the estimator's delay line accounts for it (do not compensate it "
-        "again). The reference is the axis command for the sample being computed (not delayed). The output is "
-        "the motor torque command to the current loop, positive in the axis' positive direction.",
-        "",
+        *interface_sections(m_az, mat_what="per axis and grid elevation the minimal linear controller (`feedback`: "
+                            "angle -> torque; `full`: every linear input), the plant family, the schedule, the "
+                            "margins at the plant input",
+                            tables_what="every number of the update per schedule elevation, units in the column "
+                            "names; everything here, machine-readable",
+                            delay_note="the estimator's delay line accounts for it: do not compensate it again"),
         "## Block diagram (one axis)",
         "",
         "```",
@@ -224,30 +217,8 @@ def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any], margins:
            "table at the reference angle; the LQG adds `tau_fr - s b r'` (its model holds the viscous friction)."
            if cs.friction_feedforward else "off.") + f" Anti-windup: {'on' if sp.anti_windup else 'off'}.",
         "",
-        "## Discretisation and synthesis",
-        "",
-        "The plant model (rigid or two-mass, the current loop's torque state, J_az of the elevation) is the "
-        f"zero-order-hold discretisation at T; the measurement delay ({m_az} sample(s)) is a delay line in the "
-        "estimator's model; the integrator is `z+ = z + T e`. The Kalman gain (current form) comes from the "
-        "filtering DARE with the process noise `torque_noise_nm` on the torque and `disturbance_rate_nm_s T` on "
-        "`d` per sample and the encoder's noise; the LQ gain from the regulator DARE with Bryson weights "
-        "(`controller.json` weights). Nothing continuous is sampled at run time.",
-        "",
-        "## The linear state spaces (`controller.mat`) and the margins at the plant input",
-        "",
-        "`controller.<axis>.feedback`: `tau = G(z) th`, the encoder angle (rad) to the torque (N m), the update "
-        "differentiated at rest at each grid elevation (the estimate on the tracking state of the angle; "
-        "`el_deg`); the loop broken at the plant input is `L = -G P` with `plant.<axis>` (torque command -> "
-        "measured angle). `full`: inputs angle, reference angle, rate, acceleration, gyro p, q, r (the "
-        "elevation axis' gyro projection at azimuth 0). Friction feed-forward and torque limit are not in them. "
-        "Each is an exact minimal realisation of the Jacobian (Markov parameters to 1e-12, frequency response "
-        "above 0.01 Hz to 1e-7).",
+        *_linear_sections(m_az, spaces, margins),
     ]
-    for axis, s in spaces.items():
-        lines.append(f"- {axis}: feedback orders {sorted(set(s['orders']['feedback']))}, full orders "
-                     f"{sorted(set(s['orders']['full']))} (from {s['orders']['jacobian']} states).")
-    lines += ["", "The margins the synthesis reports (`controller.json` margins_at_plant_input; "
-              "`controller.mat` margins_at_plant_input):", "", *_margin_lines(margins)]
     lines += ["", "## Verification at export", ""]
     if ver:
         for k, v in ver.items():

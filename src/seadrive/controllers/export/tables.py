@@ -17,7 +17,7 @@ import numpy as np
 from .cgen import FIELDS
 
 __all__ = ["SCHEDULE_COLUMNS", "state_names", "schedule_table", "schedule_csv", "controller_document",
-           "export_markdown"]
+           "interface_sections", "export_markdown"]
 
 #: Per axis: ``(column suffix, AxisGains attribute or coefficient, unit, meaning)``; the column is
 #: ``<az|el>_<suffix>``; ``_1`` marks a dimensionless number.
@@ -206,28 +206,21 @@ def controller_document(ctl, table: dict[str, Any], spaces: dict[str, Any] | Non
     return doc
 
 
-def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any] | None, extra: dict[str, Any]) -> str:
-    """``EXPORT.md``: block diagram, difference equations, call sequence, discretisation, what
-    the caller must provide, and what was verified.
+def interface_sections(delay_samples: int, *, mat_what: str, tables_what: str,
+                       delay_note: str = "the controller compensates that delay: do not compensate it again") -> list[str]:
+    """The sections of ``EXPORT.md`` every exported controller shares (its C interface is the
+    same): the files, the call sequence, what the caller must provide and the frames.
 
     Parameters
     ----------
-    ctl, table, spaces, extra
-        As for :func:`controller_document`.
+    delay_samples
+        Measurement delay of the encoder readings the controller is given (samples).
+    mat_what, tables_what
+        What ``controller.mat`` and ``schedule.csv``/``controller.json`` hold (one line each).
+    delay_note
+        How the controller handles the delay (the Frames paragraph's parenthesis).
     """
-    sp = ctl.spec
-    dt = ctl.dt
-    m_az, m_el = ctl.m
-    g_az = ctl.cascade.azimuth.gains[0]
-    ver = extra.get("verification", {})
     lines = [
-        f"# Exported controller: {ctl.name} of design `{ctl.design.name}`",
-        "",
-        f"Both axes, one call per drive sample, T = {dt:.9g} s ({1 / dt:.9g} Hz). Measurement delay "
-        f"m = {m_az} (azimuth) / {m_el} (elevation) samples. Torque limits {ctl.torque_max[0]:g} / "
-        f"{ctl.torque_max[1]:g} N m. Schedule: `{ctl.cascade.schedule}` on the measured elevation over "
-        f"{len(table['el_deg'])} grid points ({table['el_deg'][0]:g} to {table['el_deg'][-1]:g} deg).",
-        "",
         "## Files",
         "",
         "| file | what |",
@@ -238,9 +231,8 @@ def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any] | None, e
         "| `replay.csv`, `replay.c` | one closed-loop run of the simulator, every sample: the controller's inputs "
         "and the torques; `./replay replay.csv` prints `samples=N max_abs_error_nm=X mean_step_ns=Y`, exit 0 "
         "when X is within the header's `tolerance_nm` |",
-        "| `controller.mat` | per axis and schedule elevation the minimal linear controller (`feedback`: angle "
-        "-> torque; `full`: every linear input), the plant family, the schedule |",
-        "| `schedule.csv`, `controller.json` | the gains per elevation with units; everything here, machine-readable |",
+        f"| `controller.mat` | {mat_what} |",
+        f"| `schedule.csv`, `controller.json` | {tables_what} |",
         "",
         "## Call sequence",
         "",
@@ -267,11 +259,40 @@ def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any] | None, e
         "",
         "Frames: deck azimuth from the bow, clockwise towards starboard; elevation above the deck plane; "
         "body rates in the ship frame (x bow, y starboard, z down). The encoder angles are the load-side "
-        f"readings as they arrive, {m_az} sample(s) old (the controller compensates that delay: do not "
-        "compensate it again); the gyro rates delayed alike. The reference is the axis command for the same "
-        "sample time as the torque being computed (not delayed). The output torque is the motor torque command "
-        "to the current loop, positive in the axis' positive direction.",
+        f"readings as they arrive, {delay_samples} sample(s) old ({delay_note}); the gyro rates delayed alike. "
+        "The reference is the axis command for the same sample time as the torque being computed (not "
+        "delayed). The output torque is the motor torque command to the current loop, positive in the axis' "
+        "positive direction.",
         "",
+    ]
+    return lines
+
+
+def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any] | None, extra: dict[str, Any]) -> str:
+    """``EXPORT.md``: block diagram, difference equations, call sequence, discretisation, what
+    the caller must provide, and what was verified.
+
+    Parameters
+    ----------
+    ctl, table, spaces, extra
+        As for :func:`controller_document`.
+    """
+    sp = ctl.spec
+    dt = ctl.dt
+    m_az, m_el = ctl.m
+    g_az = ctl.cascade.azimuth.gains[0]
+    ver = extra.get("verification", {})
+    lines = [
+        f"# Exported controller: {ctl.name} of design `{ctl.design.name}`",
+        "",
+        f"Both axes, one call per drive sample, T = {dt:.9g} s ({1 / dt:.9g} Hz). Measurement delay "
+        f"m = {m_az} (azimuth) / {m_el} (elevation) samples. Torque limits {ctl.torque_max[0]:g} / "
+        f"{ctl.torque_max[1]:g} N m. Schedule: `{ctl.cascade.schedule}` on the measured elevation over "
+        f"{len(table['el_deg'])} grid points ({table['el_deg'][0]:g} to {table['el_deg'][-1]:g} deg).",
+        "",
+        *interface_sections(m_az, mat_what="per axis and schedule elevation the minimal linear controller (`feedback`: "
+                            "angle -> torque; `full`: every linear input), the plant family, the schedule",
+                            tables_what="the gains per elevation with units; everything here, machine-readable"),
         "## Block diagram (one axis)",
         "",
         "```",
