@@ -7,7 +7,8 @@ reverse the reference rate); the equations EXPORT.md states, evaluated in numpy 
 ``schedule.csv`` and ``controller.json`` alone, give the recorded torques; it is strict C99
 with libm only and no globals; the software-in-the-loop closed loop equals the native LQG run;
 ``controller.mat``'s state spaces closed with the plant of their elevation have the margins
-the LQG's synthesis reports at the plant input, and are the LQG's K(z) (its closed form).
+the LQG's synthesis reports at the plant input, and are the LQG's K(z) (its closed form); the
+command takes ``--controller lqg``.
 """
 
 from __future__ import annotations
@@ -285,3 +286,14 @@ def test_schedule_tables_and_docs(exported):
     for must in ("## Call sequence", "## Difference equations", "## Discretisation", "## Block diagram",
                  "What the caller must provide", "Kalman", "margins"):
         assert must in md
+
+
+def test_cli_takes_the_lqg(tushev_path, tmp_path, capsys):
+    """``seadrive export --controller lqg`` passes the command's checks (no refusal); the MPC is
+    still refused with its reason."""
+    from seadrive import cli
+
+    rc = cli.main(["export", str(tushev_path), "--controller", "lqg", "--out", str(tmp_path / "x"), "--dry-run"])
+    assert rc == 0 and "dry run" in capsys.readouterr().out and not (tmp_path / "x").exists()
+    rc = cli.main(["export", str(tushev_path), "--controller", "mpc", "--out", str(tmp_path / "y"), "-q"])
+    assert rc == 2 and "cannot be exported" in capsys.readouterr().err
