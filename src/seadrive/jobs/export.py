@@ -44,7 +44,7 @@ def _resolve_name(design: Design, controller: str | None) -> str:
 
 def _refuse(design: Design, name: str) -> None:
     """DesignError (one line) for a controller the export cannot take, before any work."""
-    if name in ("cascade", "cascade_constant", "cascade_scheduled"):
+    if name in ("cascade", "cascade_constant", "cascade_scheduled", "lqg"):
         return
     if name == "nmpc":
         mpc = getattr(getattr(design, "controller", None), "mpc", None)
@@ -60,7 +60,7 @@ def _refuse(design: Design, name: str) -> None:
                               "[controller.mpc] qp_form = \"condensed\"")
         return
     raise DesignError(f"{design.source}: controller {name!r} cannot be exported: expected cascade, "
-                      "cascade_constant, cascade_scheduled or mpc")
+                      "cascade_constant, cascade_scheduled, lqg or mpc")
 
 
 def check_target(folder: Path, force: bool) -> None:
@@ -159,7 +159,7 @@ def job_export(design: Design, folder: Path, *, controller: str | None = None, d
         The export folder (created; its parent must be writable).
     controller
         ``cascade`` (default: ``[controller] default``), ``cascade_constant``,
-        ``cascade_scheduled``, ``mpc`` (the linear OSQP MPC); ``nmpc`` is refused with the reason.
+        ``cascade_scheduled``, ``lqg``, ``mpc`` (the linear OSQP MPC); ``nmpc`` is refused with the reason.
     duration_s
         Length of the recorded run (s), default ``[simulation] duration_s``.
     force
@@ -245,7 +245,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="load and check the design and the output folder, then stop without computing")
     p.add_argument("--controller", metavar="NAME", default=None,
-                   help="cascade, cascade_constant, cascade_scheduled or mpc (default: [controller] default); "
+                   help="cascade, cascade_constant, cascade_scheduled, lqg or mpc (default: [controller] default); "
                         "nmpc is refused with the reason")
     p.add_argument("--duration", metavar="S", type=float, default=None,
                    help="length of the recorded closed-loop run in s (default: [simulation] duration_s)")
