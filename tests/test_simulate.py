@@ -656,3 +656,29 @@ def test_grid_points_of_other_code_are_not_reused(tushev, tmp_path, monkeypatch)
     with open(copy / "plant" / "nonlinear.py", "a") as f:
         f.write("\n# an edit\n")
     assert simulate._design_key(tushev, "cascade", True) != k0
+
+
+def test_limiting_term_study_is_the_runs_without_each_term(tushev, tmp_path, capsys):
+    """``simulate_limits.json``: each term's row is the run of the design without that term
+    (:func:`seadrive.analysis.limits.without`), its reduction factor the baseline's error over
+    that run's, and the limiting term the one whose removal reduces the error most."""
+    import json
+
+    import seadrive as sd
+    from seadrive.analysis.limits import without
+    from seadrive.jobs.simulate import job_limits
+
+    d = _short(tushev, duration=3.0, settle=1.0)
+    out = job_limits(d, tmp_path, controller="cascade", terms=("wind", "resonance"), workers=2)
+    doc = json.loads((tmp_path / "simulate_limits.json").read_text())
+    assert doc == json.loads(json.dumps(out["doc"]))
+    base = sd.Simulator(d, "cascade").run().errors.stats["los"]
+    assert doc["baseline"]["los_rms_arcsec"] == pytest.approx(base.rms, rel=1e-12)
+    for term in ("wind", "resonance"):
+        st = sd.Simulator(without(d, term), "cascade").run().errors.stats["los"]
+        row = doc["without"][term]
+        assert row["los_rms_arcsec"] == pytest.approx(st.rms, rel=1e-12)
+        assert row["rms_reduction_factor"] == pytest.approx(base.rms / st.rms, rel=1e-12)
+    f = {t: doc["without"][t]["rms_reduction_factor"] for t in ("wind", "resonance")}
+    assert doc["limiting_term_rms"] == max(f, key=f.get)
+    assert f"limiting term: {doc['limiting_term_rms']} (RMS)" in capsys.readouterr().out

@@ -163,6 +163,46 @@ def _limit_row(design: Design, controller, term: str, point: tuple[float, float]
     return out
 
 
+def _limit_runs(design: Design, controller, terms: tuple[str, ...], point: tuple[float, float] | None,
+                workers: int | None, baseline: SimResult | None) -> tuple[SimResult, dict]:
+    """The runs of :func:`job_limits`: one per term switched off (in forked processes when the
+    controller is given by name), and the baseline unless given (meanwhile, in this process)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..analysis.workers import die_with_parent
+
+    workers = workers or design.simulation.workers or os.cpu_count() or 1
+    parallel = workers > 1 and len(terms) > 1 and (controller is None or isinstance(controller, str)) \
+        and "fork" in mp.get_all_start_methods()
+    ex = ProcessPoolExecutor(max_workers=min(workers, len(terms)), mp_context=mp.get_context("fork"),
+                             initializer=die_with_parent, initargs=(os.getpid(),)) if parallel else None
+    try:
+        futs = {t: ex.submit(_limit_row, design, controller, t, point) for t in terms} if ex is not None else {}
+        if baseline is None:
+            tg, lab = (None, "") if point is None else grid_point_target(design, *point)
+            baseline = Simulator(design, controller).run(tg, label=lab)
+        found = {t: (futs[t].result() if ex is not None else _limit_row(design, controller, t, point)) for t in terms}
+    finally:
+        if ex is not None:
+            ex.shutdown(cancel_futures=True)
+    return baseline, found
+
+
+def _print_limits(doc: dict, rows: dict, pre: str, base) -> None:
+    """The table :func:`job_limits` prints: per term switched off the error and its reduction."""
+    print(f"what limits {doc['judges']} (measured: the run repeated with one term off; baseline RMS {base.rms:.4g}, "
+          f"max {base.max:.4g} arcsec):")
+    print(f"  {'term off':<14}{'RMS':>10}{'max':>10}{'RMS gain':>10}{'max gain':>10}")
+    for k, v in rows.items():
+        if "error" in v:
+            print(f"  {k:<14} failed: {v['error']}")
+        else:
+            print(f"  {k:<14}{v[f'{pre}_rms_arcsec']:10.4g}{v[f'{pre}_max_arcsec']:10.4g}"
+                  f"{v['rms_reduction_factor']:10.3g}{v['max_reduction_factor']:10.3g}")
+    print(f"  limiting term: {doc['limiting_term_rms']} (RMS), {doc['limiting_term_max']} (max)")
+
+
 def job_limits(design: Design, folder: Path, *, controller=None, quiet: bool = False, baseline: SimResult | None = None,
                terms: tuple[str, ...] | None = None, point: tuple[float, float] | None = None,
                filename: str = "simulate_limits.json", workers: int | None = None) -> dict:
@@ -176,27 +216,10 @@ def job_limits(design: Design, folder: Path, *, controller=None, quiet: bool = F
     tracker's terms too). The error judged is the on-sky ``total_los`` when ``[goal]`` sets a
     total limit, else the drive's ``los``; both are reported per term.
     """
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    from ..analysis.workers import die_with_parent
     from ..io.outputs import write_json
 
     terms = terms_for(design) if terms is None else terms
-    workers = workers or design.simulation.workers or os.cpu_count() or 1
-    parallel = workers > 1 and len(terms) > 1 and (controller is None or isinstance(controller, str)) \
-        and "fork" in mp.get_all_start_methods()
-    ex = ProcessPoolExecutor(max_workers=min(workers, len(terms)), mp_context=mp.get_context("fork"),
-                             initializer=die_with_parent, initargs=(os.getpid(),)) if parallel else None
-    try:
-        futs = {t: ex.submit(_limit_row, design, controller, t, point) for t in terms} if ex is not None else {}
-        if baseline is None:  # meanwhile, in this process
-            tg, lab = (None, "") if point is None else grid_point_target(design, *point)
-            baseline = Simulator(design, controller).run(tg, label=lab)
-        found = {t: (futs[t].result() if ex is not None else _limit_row(design, controller, t, point)) for t in terms}
-    finally:
-        if ex is not None:
-            ex.shutdown(cancel_futures=True)
+    baseline, found = _limit_runs(design, controller, terms, point, workers, baseline)
     judged = "total_los" if (design.goal.total_rms_arcsec is not None or design.goal.total_max_arcsec is not None) \
         and "total_los" in baseline.errors.stats else "los"
     pre = "los" if judged == "los" else "total"
@@ -233,16 +256,7 @@ def job_limits(design: Design, folder: Path, *, controller=None, quiet: bool = F
     }
     files = [write_json(folder / filename, doc)]
     if not quiet:
-        print(f"what limits {judged} (measured: the run repeated with one term off; baseline RMS {base.rms:.4g}, "
-              f"max {base.max:.4g} arcsec):")
-        print(f"  {'term off':<14}{'RMS':>10}{'max':>10}{'RMS gain':>10}{'max gain':>10}")
-        for k, v in rows.items():
-            if "error" in v:
-                print(f"  {k:<14} failed: {v['error']}")
-            else:
-                print(f"  {k:<14}{v[f'{pre}_rms_arcsec']:10.4g}{v[f'{pre}_max_arcsec']:10.4g}"
-                      f"{v['rms_reduction_factor']:10.3g}{v['max_reduction_factor']:10.3g}")
-        print(f"  limiting term: {limit} (RMS), {limit_max} (max)")
+        _print_limits(doc, rows, pre, base)
     return {"doc": doc, "files": files}
 
 
