@@ -242,9 +242,10 @@ def test_predicted_error_equals_the_budgets(tushev, el_plants):
     assert m.ms * (1 - 1e-5) <= ev.margins[0, 0, 2] <= m.ms * 1.02
 
 
-def test_smooth_problem_is_the_numpy_problem(tushev, el_plants):
+@pytest.mark.parametrize("lead", [None, (20.0, 8.0)])
+def test_smooth_problem_is_the_numpy_problem(tushev, el_plants, lead):
     """The CasADi expressions of the smooth stage give the numpy evaluation's cost and peaks
-    (Ms within the log-sum-exp's bias ln(n)/rho)."""
+    (Ms within the log-sum-exp's bias ln(n)/rho), without and with the speed lead."""
     import casadi as ca
 
     from seadrive.analysis.tuning.cascade import CascadeProblem, cascade_start
@@ -253,6 +254,9 @@ def test_smooth_problem_is_the_numpy_problem(tushev, el_plants):
 
     prob = CascadeProblem(tushev, "elevation", el_plants, TuneSection())
     x0 = cascade_start(tushev, "elevation", [0.42])
+    if lead is not None:
+        x0.update(speed_lead_hz=lead[0], speed_lead_ratio=lead[1])
+    x0 = prob.box.values(prob.box.to_search(x0))  # the point in the box (speed_filter_hz 1000 -> 900)
     nlp = build_nlp(prob, rho=1000.0)
     g = np.asarray(ca.Function("g", [nlp["x"]], [nlp["g"]])(np.append(prob.box.to_search(x0), 0.0))).reshape(-1)
     kinds = np.array(nlp["kinds"])
@@ -338,3 +342,58 @@ def test_cli_tune_dry_run(tushev_path, tmp_path, capsys):
     assert main(["tune", str(tushev_path), "--controller", "lqg", "--out", str(tmp_path), "--dry-run", "-q"]) == 0
     with pytest.raises(SystemExit):
         main(["tune", str(tushev_path), "--controller", "pid"])
+
+
+def _lead_design(tushev_path, hz: float = 20.0, ratio: float = 8.0, axis: str = "elevation"):
+    table, _ = read_design_tables(tushev_path)
+    t = copy.deepcopy(table)
+    t["controller"]["cascade"][axis].update({"speed_lead_hz": hz, "speed_lead_ratio": ratio})
+    return parse_design(t, "lead.toml")
+
+
+def test_speed_lead_is_in_every_form_of_the_loop(tushev_path):
+    """The speed loop's phase lead: unit gain at DC and, at the frequency Tustin maps onto
+    sqrt(wz wp), the closed-form peak phase asin((r-1)/(r+1)); the same ``K(z)`` in the block-wise
+    response, the state-space interconnection, the zeros and poles the Nyquist count uses, and the
+    run-time CasADi update's linearisation."""
+    from seadrive.controllers.cascade.loops import _k_fr, _lead_poly
+    from seadrive.controllers.cascade.runtime import CascadeController
+    from seadrive.controllers.cascade.synthesis import design_cascade
+
+    d = _lead_design(tushev_path)
+    cd = design_cascade(d, "scheduled", step=False, evaluate=False)
+    g = cd.gains_at("elevation", 0.3)
+    assert g.lead == pytest.approx((2 * math.pi * 20.0, 2 * math.pi * 160.0))
+    assert cd.gains_at("azimuth", 0.3).lead is None
+    num, den = _lead_poly(*g.lead, g.dt)
+    assert np.polyval(num, 1.0) / np.polyval(den, 1.0) == pytest.approx(1.0, rel=1e-12)
+    w_peak = 2 / g.dt * math.atan(math.sqrt(g.lead[0] * g.lead[1]) * g.dt / 2)
+    z_peak = np.exp(1j * w_peak * g.dt)
+    assert np.angle(np.polyval(num, z_peak) / np.polyval(den, z_peak)) == pytest.approx(math.asin(7 / 9), rel=1e-9)
+    f = np.array([0.05, 0.2, 2.0, 10.0, 40.0, 400.0])
+    z = np.exp(2j * np.pi * f * g.dt)
+    k_blocks = _k_fr(g, z)["K"]
+    k_ss = np.array([complex(np.asarray(controller_ss(g)(v)).reshape(-1)[0]) for v in z])
+    assert np.allclose(k_ss, k_blocks, rtol=1e-7)
+    kz, kp = _controller_zpk(g)
+    factored = np.prod(z[:, None] - kz[None, :], axis=1) / np.prod(z[:, None] - kp[None, :], axis=1)
+    ratio = k_blocks / factored
+    assert np.allclose(ratio, ratio[0], rtol=1e-4)  # the same zeros and poles, one constant gain (roots to ~1e-5)
+    lin = CascadeController(cd).linearization("elevation", 0.3)
+    k_rt = np.array([complex(np.asarray(lin(v)).reshape(-1)[0]) for v in z])
+    assert np.allclose(k_rt, -k_blocks, rtol=1e-7)
+    # the crossover rule holds with the lead in the speed loop: |N Cv D Pm| = 1 at the scaled target
+    m = loop_metrics(g, plant_models(d, "elevation", 0.3)[0])
+    assert m.stable
+
+
+def test_speed_lead_pole_beyond_the_rate_is_a_design_error(tushev_path):
+    from seadrive.controllers.cascade.synthesis import design_cascade
+
+    with pytest.raises(DesignError, match=r"\[controller.cascade.elevation\] speed_lead_hz x speed_lead_ratio"):
+        design_cascade(_lead_design(tushev_path, hz=100.0, ratio=10.0), step=False, evaluate=False)
+    table, _ = read_design_tables(tushev_path)
+    t = copy.deepcopy(table)
+    t["controller"]["cascade"]["elevation"]["speed_lead_ratio"] = 0.5
+    with pytest.raises(DesignError, match=r"speed_lead_ratio"):
+        parse_design(t, "x.toml")

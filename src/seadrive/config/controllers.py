@@ -87,6 +87,10 @@ class CascadeAxis:
         1.0, doc="notch centre / the axis' free two-mass resonance (1: on the resonance)", gt=0.2, lt=5
     )
     observer_bandwidth_hz: float = param(2.0, unit="Hz", doc="target bandwidth of the observer's Q filter", gt=0)
+    speed_lead_hz: float = param(
+        0.0, unit="Hz", doc="zero of a first-order phase lead (1 + s/wz)/(1 + s/wp) on the speed error; 0: no lead", ge=0
+    )
+    speed_lead_ratio: float = param(1.0, doc="the lead's pole / zero frequency (1: no lead)", ge=1, le=100)
 
 
 @dataclass(frozen=True)

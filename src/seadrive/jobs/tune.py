@@ -73,7 +73,8 @@ def tuned_fragment(res: Any, folder: Path) -> str:
             sec = axis_section(d, ax, vals)
             lines.append(f"[controller.cascade.{ax}]")
             for key in ("speed_bandwidth_hz", "position_bandwidth_hz", "speed_integral_ratio", "position_integral_ratio",
-                        "speed_filter_hz", "observer_bandwidth_hz", "notch_width", "notch_depth", "notch_frequency_ratio"):
+                        "speed_filter_hz", "observer_bandwidth_hz", "notch_width", "notch_depth", "notch_frequency_ratio", "speed_lead_hz",
+                        "speed_lead_ratio"):
                 if key in vals or (key == "position_integral_ratio" and "position_integral" in vals):
                     lines.append(f"{key} = {_toml_value(float(getattr(sec, key)))}")
             lines.append("")

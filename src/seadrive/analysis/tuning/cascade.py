@@ -29,8 +29,8 @@ __all__ = [
 
 def cascade_box(design: Design, axis: str) -> Box:
     """The free parameters of one axis: speed crossover, PI zero, position gain and integral,
-    observer bandwidth (observer on), speed-filter corner, notch width, depth and frequency
-    (two-mass axis)."""
+    speed-filter corner, the speed loop's phase lead (zero and pole/zero ratio; ratio 1: no
+    lead), observer bandwidth (observer on), notch width, depth and frequency (two-mass axis)."""
     rate = getattr(design.require("drive"), axis).sample_rate_hz
     spec = cascade_spec(design)
     ps = [
@@ -39,6 +39,9 @@ def cascade_box(design: Design, axis: str) -> Box:
         Parameter("speed_integral_ratio", 1.2, 200.0),
         Parameter("position_integral", 0.0, 1.0, log=False),  # 1 / position_integral_ratio (0: P)
         Parameter("speed_filter_hz", 10.0, 0.45 * rate),
+        # the lead's pole (zero x ratio) must stay below 0.45 x the rate: 0.02 x rate x 20
+        Parameter("speed_lead_hz", 0.5, 0.02 * rate),
+        Parameter("speed_lead_ratio", 1.0, 20.0),
     ]
     if spec.observer:
         ps.append(Parameter("observer_bandwidth_hz", 0.05, 0.2 * rate))
@@ -56,6 +59,9 @@ def _axis_values(ax: CascadeAxis) -> dict[str, float]:
         "position_integral": 1.0 / ax.position_integral_ratio if ax.position_integral_ratio > 0 else 0.0,
         "speed_filter_hz": ax.speed_filter_hz, "observer_bandwidth_hz": ax.observer_bandwidth_hz,
         "notch_width": ax.notch_width, "notch_depth": ax.notch_depth, "notch_frequency_ratio": ax.notch_frequency_ratio,
+        # no lead (ratio 1): the search starts from a zero at the speed target
+        "speed_lead_hz": ax.speed_lead_hz if ax.speed_lead_hz > 0 else ax.speed_bandwidth_hz,
+        "speed_lead_ratio": ax.speed_lead_ratio if ax.speed_lead_hz > 0 else 1.0,
     }
 
 

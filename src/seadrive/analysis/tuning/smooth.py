@@ -103,6 +103,8 @@ def _blocks(p: dict[str, Any], z: np.ndarray, w: np.ndarray, dt: float, m: int, 
     zc = np.asarray(z, complex).reshape(-1)
     c1 = _row(zc / (zc - 1))
     cv = (1 + p["wi"] * dt * c1) * p["kv"]
+    if "wlz" in p:
+        cv = cv * _lead(p, _row(2 / dt * (zc - 1) / (zc + 1)))
     cp = (1 + p["wpi"] * dt * c1) * p["kp"]
     a = ca.exp(-p["wf"] * dt)
     d = _row(zc - 1) / (_row(zc) - a) * ((1 - a) / dt)
@@ -130,6 +132,11 @@ def _blocks(p: dict[str, Any], z: np.ndarray, w: np.ndarray, dt: float, m: int, 
     return k, f, {"Cv": cv, "Cp": cp, "D": d, "N": nn}
 
 
+def _lead(p: dict[str, Any], s: _Cx) -> _Cx:
+    """The speed lead ``(1 + s/wz)/(1 + s/wp)`` at the Tustin ``s`` (a row or a point)."""
+    return (1 + s * (1 / p["wlz"])) / (1 + s * (1 / p["wlp"]))
+
+
 def _gain_symbols(prob: CascadeProblem, s: Any, i: int) -> dict[str, Any]:
     """The gains at the set's elevation ``i`` as CasADi expressions of the search vector ``s``:
     the rule of :func:`seadrive.controllers.cascade.synthesis._gains` (``Kv`` at the crossover)."""
@@ -145,6 +152,9 @@ def _gain_symbols(prob: CascadeProblem, s: Any, i: int) -> dict[str, Any]:
     }
     p["wpi"] = p["kp"] * v["position_integral"]
     p["wq"] = 2 * math.pi * v["observer_bandwidth_hz"] if "observer_bandwidth_hz" in v else 0.0
+    if "speed_lead_hz" in v:
+        p["wlz"] = 2 * math.pi * v["speed_lead_hz"]
+        p["wlp"] = p["wlz"] * v["speed_lead_ratio"]
     notch = "notch_width" in v
     wn0 = 0.0
     if notch:
@@ -163,6 +173,8 @@ def _gain_symbols(prob: CascadeProblem, s: Any, i: int) -> dict[str, Any]:
     zv = _Cx(ca.cos(wv * dt), ca.sin(wv * dt))
     c1 = zv / (zv - 1)
     cv1 = 1 + p["wi"] * dt * c1
+    if "wlz" in p:
+        cv1 = cv1 * _lead(p, (zv - 1) / (zv + 1) * (2 / dt))
     a = ca.exp(-p["wf"] * dt)
     dv = (zv - 1) / (zv - a) * ((1 - a) / dt)
     if notch:

@@ -46,6 +46,14 @@ def _pi(k: float, w: float, dt: float) -> Poly:
     return np.array([k * (1 + w * dt), -k]), np.array([1.0, -1.0])
 
 
+def _lead_poly(wz: float, wp: float, dt: float) -> Poly:
+    """``(1 + s/wz) / (1 + s/wp)`` by Tustin's rule ``s = (2/T)(z-1)/(z+1)`` (unit gain at ``z = 1``)."""
+    c = 2.0 / dt
+    num = np.array([1 + c / wz, 1 - c / wz])
+    den = np.array([1 + c / wp, 1 - c / wp])
+    return num / den[0], den / den[0]
+
+
 def _notch_poly(wn: float, zz: float, zp: float, dt: float) -> Poly:
     c = wn / math.tan(wn * dt / 2)
     num = np.array([c * c + 2 * zz * wn * c + wn * wn, 2 * (wn * wn - c * c), c * c - 2 * zz * wn * c + wn * wn])
@@ -56,12 +64,16 @@ def _notch_poly(wn: float, zz: float, zp: float, dt: float) -> Poly:
 def controller_blocks(g: AxisGains) -> dict[str, Poly]:
     """The blocks of the feedback part as z-polynomials ``(num, den)`` (see the module docstring).
 
-    Keys ``Cv, Cp, D, N, Q, Dd (Jn Delta^2/T^2), Mn``.
+    Keys ``Cv`` (the speed PI, times the lead when there is one), ``Cp, D, N, Q, Dd (Jn Delta^2/T^2), Mn``.
     """
     dt = g.dt
     a = math.exp(-g.wf * dt)
+    cv = _pi(g.kv, g.wi, dt)
+    if g.lead is not None:  # the speed PI and the lead in series: one block
+        ld = _lead_poly(*g.lead, dt)
+        cv = np.polymul(cv[0], ld[0]), np.polymul(cv[1], ld[1])
     blocks: dict[str, Poly] = {
-        "Cv": _pi(g.kv, g.wi, dt),
+        "Cv": cv,
         "Cp": _pi(g.kp, g.wpi, dt),
         "D": (np.array([(1 - a) / dt, -(1 - a) / dt]), np.array([1.0, -a])),
         "N": (np.array([1.0]), np.array([1.0])) if g.notch is None else _notch_poly(*g.notch, dt),
@@ -139,6 +151,8 @@ def _controller_zpk(g: AxisGains) -> tuple[NDArray, NDArray]:
     kth_n = np.polymul(ncv, np.polyadd(np.polymul(ncp, dd), np.polymul(nd, dcp)))
     kth_d = np.polymul(dcv, np.polymul(dcp, dd))
     poles = [np.ones(1 + (g.wpi > 0)), _roots(dd)]
+    if g.lead is not None:
+        poles.append(_roots(_lead_poly(*g.lead, g.dt)[1]))
     if not g.observer:
         return np.concatenate([_roots(nn), _roots(kth_n)]), np.concatenate(poles + [_roots(dn)])
     (nq, dq), (ndd, ddd), (nmn, dmn) = b["Q"], b["Dd"], b["Mn"]
@@ -431,6 +445,9 @@ class AxisGains:
     current_kp, current_ki
         Gains of the drive's PI current loop that give its bandwidth by pole-zero
         cancellation (V/A, V/(A s)): ``Kp = L wc``, ``Ki = R wc``.
+    lead
+        ``(wz, wp)`` rad/s of the phase lead ``(1 + s/wz)/(1 + s/wp)`` in series with the speed
+        PI (Tustin), or ``None``.
     """
 
     axis: str
@@ -449,6 +466,7 @@ class AxisGains:
     scale: float = 1.0
     current_kp: float = 0.0
     current_ki: float = 0.0
+    lead: tuple[float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form, frequencies also in Hz."""
@@ -459,5 +477,9 @@ class AxisGains:
         d["kp_hz"] = self.kp / (2 * math.pi)
         d["wq_hz"] = self.wq / (2 * math.pi)
         d["notch_hz"] = None if self.notch is None else self.notch[0] / (2 * math.pi)
+        if self.lead is None:
+            d.pop("lead")  # (the documents of a cascade without the lead stay as they were)
+        else:
+            d["lead_hz"] = [v / (2 * math.pi) for v in self.lead]
         d.pop("speed_bandwidth_hz")
         return d

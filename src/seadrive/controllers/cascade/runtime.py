@@ -26,8 +26,9 @@ __all__ = [
 # the cascaded classical controller
 # --------------------------------------------------------------------------------------
 def _axis_params(g) -> list[float]:
-    """Per-sample coefficients of one axis from its gains (the order of :data:`_PARAMS`)."""
-    from .loops import controller_blocks
+    """Per-sample coefficients of one axis from its gains (the order of :data:`_PARAMS`, then
+    with the speed lead its ``b0, b1, a1``)."""
+    from .loops import _lead_poly, controller_blocks
 
     b = controller_blocks(g)
     if g.notch is None:
@@ -37,7 +38,11 @@ def _axis_params(g) -> list[float]:
     return [
         g.kv, g.wi, g.kp, g.wpi, math.exp(-g.wf * g.dt), math.exp(-g.wq * g.dt), g.inertia,
         nb[0], nb[1], nb[2], na[1], na[2], 1.0 / g.wf,
-    ]
+    ] + ([] if g.lead is None else _lead_list(_lead_poly(*g.lead, g.dt)))
+
+
+def _lead_list(p) -> list[float]:
+    return [float(p[0][0]), float(p[0][1]), float(p[1][1])]
 
 
 _PARAMS = ("kv", "wi", "kp", "wpi", "a_speed", "b_q", "inertia", "n_b0", "n_b1", "n_b2", "n_a1", "n_a2", "tau_f")
@@ -49,7 +54,8 @@ class CascadeController(SymbolicController):
 
     Per axis the state is ``[th1, th2, v, iv, ip, n1, n2, q1, q2, tau_1..tau_{m+2}]``
     (previous two encoder angles, filtered speed, speed and position integrators, notch and
-    Q-filter states, the last ``m + 2`` applied torques); then the shared ``[w_prev (3),
+    Q-filter states, the last ``m + 2`` applied torques), and with the speed loop's phase lead
+    (``speed_lead_hz``) its filter state last; then the shared ``[w_prev (3),
     w_dot (3), started]`` (gyro rates, their filtered derivative, first-sample flag).
     The gains are interpolated in the *measured* elevation over the schedule grid
     (``scheduled``) or constant; outside the grid they are held at the end values.
@@ -88,7 +94,8 @@ class CascadeController(SymbolicController):
             raise DesignError(f"{design.source}: [drive]: the cascade needs one sample_rate_hz for both axes")
         self.torque_max = (drv.azimuth.torque_max_nm, drv.elevation.torque_max_nm)
         self.m = tuple(ad.gains[0].delay_samples for ad in cascade.axes())
-        self.n_axis = tuple(9 + m + 2 for m in self.m)
+        self.lead = tuple(ad.gains[0].lead is not None for ad in cascade.axes())
+        self.n_axis = tuple(9 + m + 2 + int(ld) for m, ld in zip(self.m, self.lead, strict=True))
         self.n_state = sum(self.n_axis) + 7
         self.name = "cascade" if cascade.schedule == "scheduled" else "cascade_constant"
         mt = design.mount
@@ -164,7 +171,7 @@ class CascadeController(SymbolicController):
         m = self.m[k]
         th1, th2, vf, iv, ip, n1, n2, q1, q2 = (xs[i] for i in range(9))
         tau_h = xs[9 : 9 + m + 2]
-        kv, wi, kp, wpi, a, b, jn, nb0, nb1, nb2, na1, na2, tau_f = self._params(ad, y[iy["el"]])
+        kv, wi, kp, wpi, a, b, jn, nb0, nb1, nb2, na1, na2, tau_f, *lead = self._params(ad, y[iy["el"]])
         th = y[iy["az"] + k]
         th1e = ca.if_else(first, th, th1)
         th2e = ca.if_else(first, th, th2)
@@ -180,6 +187,12 @@ class CascadeController(SymbolicController):
         if sp.feedforward_rate:
             w_cmd = w_cmd + rd - (tm + dt / 2 + tau_f) * rdd
         ev = w_cmd - vf_n
+        ld_n = []
+        if lead:  # the phase lead on the speed error, direct form II transposed
+            lb0, lb1, la1 = lead
+            ev_l = lb0 * ev + xs[9 + m + 2]
+            ld_n = [lb1 * ev - la1 * ev_l]
+            ev = ev_l
         iv_pre = iv + wi * dt * ev
         tau_c = kv * (ev + iv_pre)
         ff = 0
@@ -215,7 +228,7 @@ class CascadeController(SymbolicController):
         t_sat = ca.fmin(ca.fmax(t_un, -tmax), tmax)
         iv_n = iv_pre + sp.anti_windup_ratio * wi * dt * (t_sat - t_un) / kv
         tau_hn = ca.vertcat(t_sat - tau_dm, tau_h[: m + 1])
-        return [th, th1e, vf_n, iv_n, ip_n, n1n, n2n, q1n, q2n, tau_hn], t_sat
+        return [th, th1e, vf_n, iv_n, ip_n, n1n, n2n, q1n, q2n, tau_hn, *ld_n], t_sat
 
     def linearization(self, axis: str, el: float):
         """The controller's feedback part linearised at rest at elevation ``el`` (rad):

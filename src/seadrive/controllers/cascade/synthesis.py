@@ -11,7 +11,8 @@ Structure (one axis, discrete at the drive rate ``T = 1/sample_rate_hz``)
     d_hat = Q(z) [Jn Delta^2 th_m / T^2 - Mn(z) tau]     disturbance observer (optional)
     tau   = sat( N(z) (tau_c - d_hat) )        notch on the two-mass resonance, torque limit
 
-* ``Cv = Kv (1 + wi T z/(z-1))``, ``Cp = Kp (1 + wpi T z/(z-1))`` (backward-Euler integrators),
+* ``Cv = Kv (1 + wi T z/(z-1))`` (times an optional phase lead ``(1 + s/wz)/(1 + s/wp)``, Tustin,
+  ``speed_lead_hz`` / ``speed_lead_ratio``), ``Cp = Kp (1 + wpi T z/(z-1))`` (backward-Euler integrators),
   ``D = (1-a)(z-1)/(T (z-a))`` with ``a = exp(-wf T)``;
 * ``N``: notch ``(s^2 + 2 zeta_z wn s + wn^2)/(s^2 + 2 zeta_p wn s + wn^2)`` at the free
   resonance ``wn = sqrt(k (Jm+Jl)/(Jm Jl))``, Tustin with pre-warping at ``wn``;
@@ -210,11 +211,20 @@ def _gains(
         use_notch = False  # "auto": the mode is beyond the controller's band, the ZOH model holds its alias
     notch = (wn * ax.notch_frequency_ratio, ax.notch_depth * ax.notch_width, ax.notch_width) if use_notch else None
     wc_cur = 2 * math.pi * dr.current_loop_bandwidth_hz
+    lead = None
+    if ax.speed_lead_hz > 0 and ax.speed_lead_ratio > 1:
+        if ax.speed_lead_hz * ax.speed_lead_ratio >= 0.45 * dr.sample_rate_hz:
+            raise DesignError(
+                f"{design.source}: [controller.cascade.{axis}] speed_lead_hz x speed_lead_ratio = "
+                f"{ax.speed_lead_hz * ax.speed_lead_ratio:.4g} Hz: expected the lead's pole below 0.45 x the sample "
+                f"rate ({0.45 * dr.sample_rate_hz:g} Hz)"
+            )
+        lead = (2 * math.pi * ax.speed_lead_hz, 2 * math.pi * ax.speed_lead_hz * ax.speed_lead_ratio)
     g = AxisGains(
         axis=axis, el=el, dt=dt, delay_samples=delay_samples(design, axis), inertia=inertia, kv=1.0, wi=wi,
         kp=kp, wpi=wpi, wf=2 * math.pi * ax.speed_filter_hz, notch=notch, observer=spec.observer,
         wq=2 * math.pi * ax.observer_bandwidth_hz * scale, scale=scale,
-        current_kp=dr.inductance_h * wc_cur, current_ki=dr.resistance_ohm * wc_cur,
+        current_kp=dr.inductance_h * wc_cur, current_ki=dr.resistance_ohm * wc_cur, lead=lead,
     )
     # Kv: the speed loop N Cv D Pm crosses 0 dB at wv on the discrete model
     zv = np.exp(1j * wv * dt)
