@@ -397,3 +397,37 @@ def test_speed_lead_pole_beyond_the_rate_is_a_design_error(tushev_path):
     t["controller"]["cascade"]["elevation"]["speed_lead_ratio"] = 0.5
     with pytest.raises(DesignError, match=r"speed_lead_ratio"):
         parse_design(t, "x.toml")
+
+
+def test_stribeck_plant_is_the_friction_linearised_where_it_falls_fastest(tushev_path):
+    """``stribeck_slope_max`` is the largest ``-dg/dv`` of the Stribeck level (a fine grid's
+    finite differences); the set's Stribeck plant is the nominal one with that much negative
+    viscous damping: on a rigid axis an open-loop pole at ``exp(slope / J T)`` exactly; it is
+    judged on its margins only (its predicted error is NaN, outside the cost)."""
+    from seadrive.analysis.tuning.evaluate import cascade_paths, evaluate_axis
+    from seadrive.analysis.tuning.plants import axis_plants, case_design, uncertainty_cases
+    from seadrive.config.schema import TuneSection
+    from seadrive.controllers.cascade.synthesis import design_cascade
+    from seadrive.loads.friction import stribeck_level, stribeck_slope_max
+
+    d = _tushev_variant(tushev_path, mechanics="rigid")
+    lo = d.loads.elevation
+    vs = math.radians(lo.stribeck_speed_deg_s)
+    v = np.linspace(0.0, 3 * vs, 200001)
+    g = stribeck_level(v, lo.dry_friction_nm, lo.static_nm, vs)
+    assert stribeck_slope_max(lo) == pytest.approx(np.max(-np.diff(g) / np.diff(v)), rel=1e-6)
+    cases = uncertainty_cases(d, TuneSection(stribeck_fraction=1.0), stribeck=True)
+    assert [c.margins_only for c in cases].count(True) == 1 and cases[-1].stribeck == 1.0
+    assert len(uncertainty_cases(d, TuneSection(stribeck_fraction=1.0))) == len(cases) - 1  # asked for only
+    b = case_design(d, cases[-1]).loads.elevation.viscous_nm_s_rad
+    assert b == pytest.approx(lo.viscous_nm_s_rad - stribeck_slope_max(lo), rel=1e-12)
+    ap = axis_plants(d, "elevation", [cases[0], cases[-1]], [0.0], [0.0])
+    dt = ap.dt
+    poles = np.linalg.eigvals(np.asarray(ap.plants[0][1].A, float))
+    j = d.mount.elevation.inertia
+    assert np.max(np.abs(poles)) == pytest.approx(math.exp(-b / j * dt), rel=1e-9)
+    cd = design_cascade(d, step=False, evaluate=False)
+    ev = evaluate_axis(ap, cascade_paths([cd.gains_at("elevation", 0.0)], d))
+    assert np.all(np.isfinite(ev.rms_arcsec[..., 0])) and np.all(np.isnan(ev.rms_arcsec[..., 1]))
+    assert ev.worst_arcsec == pytest.approx(float(ev.rms_arcsec[..., 0].max()))
+    assert np.all(np.isfinite(ev.margins[0, 1, :3]))

@@ -87,6 +87,10 @@ class TuneSection:
     inertia_pct: float = param(5.0, unit="%", doc="inertia uncertainty +- (motor and load side together)", ge=0, lt=100)
     delay_samples: int = param(0, doc="delay uncertainty +- samples (0: the drive's delay is known)", ge=0, le=10)
     friction_pct: float = param(20.0, unit="%", doc="viscous friction uncertainty +- (and the friction model's error)", ge=0, lt=100)
+    stribeck_fraction: float = param(
+        0.0, doc="cascade: add the plant sliding through the Stribeck hump, the viscous friction minus this fraction of "
+        "the dry friction's steepest fall with speed (a negative damping; judged on its margins only; 0: none)", ge=0, le=1,
+    )
     disk_margin_min: float = param(0.6, doc="lowest balanced disk margin alpha at every plant of the set", ge=0, lt=2)
     mt_max: float = param(1.8, doc="bound on the complementary sensitivity peak Mt at every plant of the set", gt=1)
     seed: int = param(1, doc="seed of the multi-start points", ge=0)

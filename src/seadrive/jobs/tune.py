@@ -118,7 +118,7 @@ def _worst_points(res: Any) -> list[tuple[float, float]]:
     az_grid = [float(a) for a in d.study.az_deg.values()]
     los_grid = [float(a) for a in d.study.los_az_deg()]
     for which in ("before", "after"):
-        los = res.predicted[which]["los"].max(axis=2)
+        los = np.nanmax(res.predicted[which]["los"], axis=2)
         k, a = np.unravel_index(int(np.argmax(los)), los.shape)
         az = az_grid[los_grid.index(res.check_az_deg[a])] if res.check_az_deg[a] in los_grid else az_grid[0]
         p = (az, float(res.check_el_deg[k]))

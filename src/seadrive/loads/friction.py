@@ -31,6 +31,7 @@ from ..config.schema import AxisLoads
 __all__ = [
     "friction_factor",
     "stribeck_level",
+    "stribeck_slope_max",
     "sliding_friction",
     "lugre_rates",
     "friction_feedforward",
@@ -108,6 +109,16 @@ def stribeck_level(speed: Any, coulomb: Any, static: Any, stribeck_speed: Any, *
         ``numpy`` (default) or ``casadi``.
     """
     return coulomb + (static - coulomb) * xp.exp(-((speed / stribeck_speed) ** 2))
+
+
+def stribeck_slope_max(loads: AxisLoads) -> float:
+    """The steepest fall of the dry-friction level with speed (N m s/rad, >= 0):
+    ``max_v -dg/dv = sqrt(2) exp(-1/2) (Fs - Fc) / vs`` at ``v = vs / sqrt(2)``
+    (:func:`stribeck_level`), with the levels at the largest factor of the angle table. Sliding
+    there, the friction acts as a *negative* viscous damping of this size."""
+    fac = max(loads.nonuniformity_factor) if loads.nonuniformity_factor else 1.0
+    vs = math.radians(loads.stribeck_speed_deg_s)
+    return math.sqrt(2.0) * math.exp(-0.5) * fac * (loads.static_nm - loads.dry_friction_nm) / vs
 
 
 def sliding_friction(speed: Any, level: Any, viscous: Any, sign: Callable[[Any], Any]) -> Any:

@@ -131,6 +131,10 @@ class CascadeProblem:
             self._pm_fr = [_ss_response(pm_ref, z)] * len(ap.els)
         # the synthesis' own allowances (it must meet the spec at scale 1 on the tuned keys), and a
         # little more: the check reads the margins with the exact Nyquist-grade evaluation
+        # the Nyquist count on the nominal plants and on those judged on their margins only (the
+        # Stribeck plant: open-loop unstable, where Ms alone does not say the loop is stable)
+        self._count = [(i, ap.nominal[i]) for i in range(len(ap.els))] + [
+            (i, ap.plants[i][j]) for j, c in enumerate(ap.cases) if c.margins_only for i in range(len(ap.els))]
         self.limits = (self.spec.gain_margin_db + 0.02, self.spec.phase_margin_deg + 0.1, self.spec.ms_max - 0.005,
                        tune.mt_max - 0.005, tune.disk_margin_min + 0.002)
 
@@ -146,7 +150,7 @@ class CascadeProblem:
         gs = self.gains(values)
         d2 = with_cascade_axis(self.design, self.axis, values)
         ev = evaluate_axis(self.ap, cascade_paths(gs, d2))
-        stable = all(_stable(g, p) for g, p in zip(gs, self.ap.nominal, strict=True)) if stability else True
+        stable = all(_stable(gs[i], p) for i, p in self._count) if stability else True
         return ev, stable, gs
 
     def evaluate(self, values: dict[str, float]) -> tuple[float, float, bool]:
@@ -157,5 +161,5 @@ class CascadeProblem:
             return math.inf, math.inf, False
         short = ev.violation(*self.limits)
         # the Nyquist count only where it decides (a shortfall already costs the objective)
-        stable = short > 0 or all(_stable(g, p) for g, p in zip(gs, self.ap.nominal, strict=True))
+        stable = short > 0 or all(_stable(gs[i], p) for i, p in self._count)
         return ev.worst_arcsec, short, stable

@@ -96,7 +96,7 @@ class TuneResult:
     def worst(self, which: str = "after") -> dict[str, float]:
         """Worst predicted LOS RMS over the set and the check grid, and the worst of each margin."""
         m = np.concatenate([v.reshape(-1, 7) for v in self.margins[which].values()])
-        return {"los_rms_arcsec": float(self.predicted[which]["los"].max()), "gm_db": float(m[:, 0].min()),
+        return {"los_rms_arcsec": float(np.nanmax(self.predicted[which]["los"])), "gm_db": float(m[:, 0].min()),
                 "pm_deg": float(m[:, 1].min()), "ms": float(m[:, 2].max()), "mt": float(m[:, 3].max()),
                 "disk_margin": float(m[:, 4].min()), "unstable_loops": int(np.sum(m[:, 6] > 0))}
 
@@ -125,7 +125,7 @@ class TuneResult:
             out[which] = {
                 "worst": self.worst(which),
                 "predicted_los_rms_arcsec": arr(self.predicted[which]["los"]),
-                "predicted_los_rms_worst_over_set_arcsec": arr(self.predicted[which]["los"].max(axis=2)),
+                "predicted_los_rms_worst_over_set_arcsec": arr(np.nanmax(self.predicted[which]["los"], axis=2)),
                 "margins": {ax: {n: arr(m[..., i]) for i, n in enumerate(names)} for ax, m in self.margins[which].items()},
             }
         out["search"] = {
@@ -228,7 +228,7 @@ def tune(design: Design, controller: str = "cascade", *, progress: Callable[[str
 
     cspec = cascade_spec(design)
     cases = uncertainty_cases(design, tsp, resonance_tolerance=cspec.resonance_tolerance if controller == "cascade"
-                              else 0.0)
+                              else 0.0, stribeck=controller == "cascade")
     say(f"tune {design.name} ({controller}): {len(cases)} plants x elevations {search_els} deg x LOS azimuths "
         f"{search_azs} deg; {tsp.starts} starts, seed {tsp.seed}")
     plants = {}
@@ -254,7 +254,7 @@ def tune(design: Design, controller: str = "cascade", *, progress: Callable[[str
             predicted[which][ax] = evs[ax].rms_arcsec
         los = np.sqrt(evs["azimuth"].rms_arcsec ** 2 + evs["elevation"].rms_arcsec ** 2)
         predicted[which]["los"] = los
-        k, a, _ = np.unravel_index(int(np.argmax(los)), los.shape)
+        k, a, _ = np.unravel_index(int(np.nanargmax(los)), los.shape)
         spectra[which] = {"el_deg": els[k], "los_az_deg": search_azs[a]}
         for ax in AXES:
             per_el, paths, kind = make(ax, check[ax])

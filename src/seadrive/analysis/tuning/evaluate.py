@@ -81,7 +81,8 @@ class AxisEvaluation:
     Attributes
     ----------
     rms_arcsec
-        Predicted error RMS ``(n_ref_el, n_az, n_cases)`` (azimuth: on the sky), arcsec.
+        Predicted error RMS ``(n_ref_el, n_az, n_cases)`` (azimuth: on the sky), arcsec; NaN
+        at a plant judged on its margins only (:attr:`~seadrive.analysis.tuning.plants.PlantCase.margins_only`).
     track_arcsec, wind_arcsec, noise_arcsec
         Its parts (RMS of each), the same shape.
     margins
@@ -97,7 +98,7 @@ class AxisEvaluation:
     @property
     def worst_arcsec(self) -> float:
         """The worst predicted RMS over the set, elevations and targets."""
-        return float(self.rms_arcsec.max())
+        return float(np.nanmax(self.rms_arcsec))
 
     def violation(self, gm_db: float, pm_deg: float, ms: float, mt: float, disk: float) -> float:
         """Sum over the plants of the normalised shortfalls of the margins (0: all met)."""
@@ -155,4 +156,7 @@ def evaluate_axis(ap: AxisPlants, paths: Paths, *, margins: bool = True) -> Axis
             noise[k, a] = per_el_noise[i]
     sky = np.array(on_sky)[:, None, None] / ARCSEC
     tr, wi, no = np.sqrt(track) * sky, np.sqrt(wind) * sky, np.sqrt(noise) * sky
+    only = [j for j, c in enumerate(ap.cases) if c.margins_only]
+    for a in (tr, wi, no):
+        a[..., only] = np.nan
     return AxisEvaluation(np.sqrt(tr**2 + wi**2 + no**2), tr, wi, no, mar)

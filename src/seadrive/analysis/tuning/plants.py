@@ -54,6 +54,12 @@ class PlantCase:
     resonance
         Factor on the stiffness that moves the two-mass resonance (the synthesis'
         ``resonance_tolerance`` variants), applied on top of ``stiffness``.
+    stribeck
+        Fraction of the dry friction's steepest fall with speed
+        (:func:`seadrive.loads.friction.stribeck_slope_max`) taken off the viscous friction: the
+        axis linearised where it slides slowly through the Stribeck hump (at velocity reversals),
+        a negative damping. Such a plant is judged on its margins only (it holds for moments,
+        not along the run: its predicted error is not part of the cost).
     """
 
     stiffness: float = 1.0
@@ -61,6 +67,12 @@ class PlantCase:
     friction: float = 1.0
     delay: int = 0
     resonance: float = 1.0
+    stribeck: float = 0.0
+
+    @property
+    def margins_only(self) -> bool:
+        """Judged on its margins, not on its predicted error (the Stribeck plant)."""
+        return self.stribeck > 0
 
     @property
     def label(self) -> str:
@@ -71,12 +83,14 @@ class PlantCase:
                 parts.append(f"{tag}{100 * (f - 1):+.3g}%")
         if self.delay:
             parts.append(f"m{self.delay:+d}")
+        if self.stribeck:
+            parts.append(f"Stribeck x{self.stribeck:g}")
         return " ".join(parts) or "nominal"
 
     def to_dict(self) -> dict[str, float | int | str]:
         """JSON form."""
         return {"label": self.label, "stiffness": self.stiffness * self.resonance, "inertia": self.inertia,
-                "friction": self.friction, "delay_samples": self.delay}
+                "friction": self.friction, "delay_samples": self.delay, "stribeck": self.stribeck}
 
 
 def case_design(design: Design, case: PlantCase) -> Design:
@@ -94,17 +108,23 @@ def case_design(design: Design, case: PlantCase) -> Design:
                  tube=None)
     el = replace(mt.elevation, inertia=mt.elevation.inertia * case.inertia)
     loads = design.loads
-    lo = {ax: replace(getattr(loads, ax), viscous_nm_s_rad=getattr(loads, ax).viscous_nm_s_rad * case.friction)
+    from ...loads.friction import stribeck_slope_max
+
+    lo = {ax: replace(getattr(loads, ax), viscous_nm_s_rad=getattr(loads, ax).viscous_nm_s_rad * case.friction
+                      - case.stribeck * stribeck_slope_max(getattr(loads, ax)))
           for ax in AXES}
     return replace(design, drive=replace(drv, **drives), mount=replace(mt, azimuth=az, elevation=el),
                    loads=replace(loads, **lo))
 
 
-def uncertainty_cases(design: Design, spec: TuneSection | None = None, *, resonance_tolerance: float = 0.0
-                      ) -> list[PlantCase]:
+def uncertainty_cases(design: Design, spec: TuneSection | None = None, *, resonance_tolerance: float = 0.0,
+                      stribeck: bool = False) -> list[PlantCase]:
     """The plants of the set: the nominal first, then (``set_points = "corners"``) every corner
     of the box or (``"axes"``) each factor alone at its bounds, then the synthesis' resonance
-    variants (stiffness times ``(1 -+ resonance_tolerance)^2``). Duplicates are dropped."""
+    variants (stiffness times ``(1 -+ resonance_tolerance)^2``), then with ``stribeck`` and
+    ``[tune] stribeck_fraction > 0`` the nominal plant sliding through the Stribeck hump
+    (:class:`PlantCase` ``stribeck``; only where the static friction exceeds the Coulomb level on
+    some axis). Duplicates are dropped."""
     sp = tune_spec(design) if spec is None else spec
     ks = (1 - sp.stiffness_pct / 100, 1 + sp.stiffness_pct / 100) if sp.stiffness_pct > 0 else ()
     js = (1 - sp.inertia_pct / 100, 1 + sp.inertia_pct / 100) if sp.inertia_pct > 0 else ()
@@ -119,9 +139,13 @@ def uncertainty_cases(design: Design, spec: TuneSection | None = None, *, resona
         cases += [PlantCase(friction=b) for b in bs] + [PlantCase(delay=m) for m in ms]
     if resonance_tolerance > 0:
         cases += [PlantCase(resonance=f * f) for f in (1 - resonance_tolerance, 1 + resonance_tolerance)]
+    if stribeck and sp.stribeck_fraction > 0 and any(
+            getattr(design.loads, ax).static_nm > getattr(design.loads, ax).dry_friction_nm for ax in AXES):
+        cases.append(PlantCase(stribeck=sp.stribeck_fraction))
     out, seen = [], set()
     for c in cases:
-        key = (round(c.stiffness * c.resonance, 12), round(c.inertia, 12), round(c.friction, 12), c.delay)
+        key = (round(c.stiffness * c.resonance, 12), round(c.inertia, 12), round(c.friction, 12), c.delay,
+               round(c.stribeck, 12))
         if key not in seen:
             seen.add(key)
             out.append(c)

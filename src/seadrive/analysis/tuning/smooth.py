@@ -264,10 +264,11 @@ def build_nlp(prob: CascadeProblem, *, rho: float = 1000.0, sigma: float = 0.15)
             e = 1 - _Cx.of(ap.g_ref[k][a]) * rr.rows(n_c) / (1 + kr.rows(n_c) * _Cx.of(ap.pm_ref[k][a]))
             track = ca.mtimes(e.abs2(), ca.DM(wgt))
             ms2 = (track + wind + noise) * (sky / ARCSEC) ** 2
-            cons.append(ms2 - t * t)
-            lbg += [-ca.inf] * n_c
-            ubg += [0.0] * n_c
-            kinds += ["cost"] * n_c
+            keep = [j for j, c in enumerate(ap.cases) if not c.margins_only]  # the cost's plants
+            cons.append(ms2[keep] - t * t)
+            lbg += [-ca.inf] * len(keep)
+            ubg += [0.0] * len(keep)
+            kinds += ["cost"] * len(keep)
     return {"x": ca.vertcat(s, t), "f": t, "g": ca.vertcat(*cons), "lbg": lbg, "ubg": ubg, "kinds": kinds}
 
 
