@@ -431,3 +431,21 @@ def test_stribeck_plant_is_the_friction_linearised_where_it_falls_fastest(tushev
     assert np.all(np.isfinite(ev.rms_arcsec[..., 0])) and np.all(np.isnan(ev.rms_arcsec[..., 1]))
     assert ev.worst_arcsec == pytest.approx(float(ev.rms_arcsec[..., 0].max()))
     assert np.all(np.isfinite(ev.margins[0, 1, :3]))
+
+
+def test_export_tables_carry_the_speed_lead(tushev_path):
+    """The export's state names and schedule of a cascade with a speed lead: one more state on
+    that axis, the lead's Tustin coefficients as columns (the identity 1, 0, 0 on the other)."""
+    from seadrive.controllers.cascade.loops import _lead_poly
+    from seadrive.controllers.cascade.runtime import CascadeController
+    from seadrive.controllers.cascade.synthesis import design_cascade
+    from seadrive.controllers.export.tables import schedule_table, state_names
+
+    ctl = CascadeController(design_cascade(_lead_design(tushev_path), step=False, evaluate=False))
+    names = state_names(ctl)
+    assert len(names) == ctl.n_state and sum("speed_lead" in n for n in names) == 1
+    tab = schedule_table(ctl)
+    row = dict(zip(tab["columns"], tab["rows"][0], strict=True))
+    num, den = _lead_poly(*ctl.cascade.elevation.gains[0].lead, ctl.dt)
+    assert (row["el_lead_b0_1"], row["el_lead_b1_1"], row["el_lead_a1_1"]) == pytest.approx((num[0], num[1], den[1]))
+    assert (row["az_lead_b0_1"], row["az_lead_b1_1"], row["az_lead_a1_1"]) == (1.0, 0.0, 0.0)

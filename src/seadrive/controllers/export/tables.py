@@ -47,6 +47,14 @@ SCHEDULE_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
     ("scale_1", "scale", "1", "bandwidth scale the synthesis applied to the targets (1: targets met)"),
 )
 
+#: With a speed lead (``speed_lead_hz``) on some axis, these columns follow (identity ``1, 0, 0`` on an
+#: axis without one).
+LEAD_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
+    ("lead_b0_1", "l_b0", "1", "speed lead numerator b0 (Tustin of (1 + s/wz)/(1 + s/wp))"),
+    ("lead_b1_1", "l_b1", "1", "speed lead numerator b1"),
+    ("lead_a1_1", "l_a1", "1", "speed lead denominator a1 (a0 = 1)"),
+)
+
 #: Coefficients the update interpolates in the measured elevation (the others follow from them).
 INTERPOLATED = ("kv", "wi", "kp", "wpi", "a_speed", "b_q", "inertia", "n_b0", "n_b1", "n_b2", "n_a1", "n_a2", "tau_f")
 
@@ -72,6 +80,8 @@ def state_names(ctl) -> list[str]:
                   f"{tag}_observer_q2_nm (observer Q-filter stage 2 = disturbance estimate)"]
         names += [f"{tag}_torque_hist{i + 1}_nm (applied torque minus modelled-disturbance feed-forward, "
                   f"{i + 1} sample(s) ago)" for i in range(m + 2)]
+        if ctl.lead[("az", "el").index(tag)]:
+            names.append(f"{tag}_speed_lead_rad_s (speed lead state, DF-II transposed)")
     names += [f"gyro_prev_{c}_rad_s (previous gyro rate)" for c in "pqr"]
     names += [f"gyro_accel_{c}_rad_s2 (filtered derivative of the gyro rate)" for c in "pqr"]
     names += ["started_1 (0 before the first sample, then 1)"]
@@ -83,8 +93,11 @@ def state_names(ctl) -> list[str]:
 def _gain_values(g) -> dict[str, float]:
     from ..cascade.runtime import _axis_params
 
-    par = dict(zip(("kv", "wi", "kp", "wpi", "a_speed", "b_q", "inertia", "n_b0", "n_b1", "n_b2", "n_a1",
-                    "n_a2", "tau_f"), _axis_params(g), strict=True))
+    names = ("kv", "wi", "kp", "wpi", "a_speed", "b_q", "inertia", "n_b0", "n_b1", "n_b2", "n_a1", "n_a2", "tau_f")
+    par = dict(zip(names + (("l_b0", "l_b1", "l_a1") if g.lead is not None else ()), _axis_params(g), strict=True))
+    par.setdefault("l_b0", 1.0)
+    par.setdefault("l_b1", 0.0)
+    par.setdefault("l_a1", 0.0)
     wn, zz, zp = g.notch if g.notch is not None else (0.0, 0.0, 0.0)
     return {**par, "wf": g.wf, "wq": g.wq, "notch_wn": wn, "notch_zz": zz, "notch_zp": zp,
             "observer": float(g.observer), "delay_samples": float(g.delay_samples), "current_kp": g.current_kp,
@@ -105,8 +118,9 @@ def schedule_table(ctl) -> dict[str, Any]:
     if not np.allclose(grid, axes[1].el):
         raise RuntimeError("the two axes' schedule grids differ")
     columns, units = ["el_deg"], ["deg"]
+    cols = SCHEDULE_COLUMNS + (LEAD_COLUMNS if any(ctl.lead) else ())
     for tag in ("az", "el"):
-        for suffix, _attr, unit, _doc in SCHEDULE_COLUMNS:
+        for suffix, _attr, unit, _doc in cols:
             columns.append(f"{tag}_{suffix}")
             units.append(unit)
     rows = []
@@ -114,7 +128,7 @@ def schedule_table(ctl) -> dict[str, Any]:
         row = [math.degrees(float(e))]
         for ad in axes:
             vals = _gain_values(ad.gains[i])
-            row += [float(vals[attr]) for _s, attr, _u, _d in SCHEDULE_COLUMNS]
+            row += [float(vals[attr]) for _s, attr, _u, _d in cols]
         rows.append(row)
     return {"el_deg": [r[0] for r in rows], "columns": columns, "units": units, "rows": rows}
 
@@ -297,6 +311,8 @@ def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any] | None, e
         "ip[k] = ip[k-1] + wpi T e",
         "w_cmd = Kp (e + ip[k])" + (" + r' - (mT + T/2 + tau_f) r''" if sp.feedforward_rate else ""),
         "ev    = w_cmd - v[k]",
+        *(["ev    = l_b0 ev + ld[k-1];  ld[k] = l_b1 ev - l_a1 (l_b0 ev + ld[k-1])   speed lead (before the PI)"]
+          if any(ctl.lead) else []),
         "iv'   = iv[k-1] + wi T ev",
         "tau_c = Kv (ev + iv')" + (" + Jn r''" if sp.feedforward_accel else ""),
         "wd    = Jn (th[k] - 2 th[k-1] + th[k-2]) / T^2 - (h[m] + h[m+1]) / 2   observer (h: torque history)",
