@@ -242,9 +242,10 @@ def test_predicted_error_equals_the_budgets(tushev, el_plants):
     assert m.ms * (1 - 1e-5) <= ev.margins[0, 0, 2] <= m.ms * 1.02
 
 
-def test_smooth_problem_is_the_numpy_problem(tushev, el_plants):
+@pytest.mark.parametrize("lead", [None, (20.0, 8.0)])
+def test_smooth_problem_is_the_numpy_problem(tushev, el_plants, lead):
     """The CasADi expressions of the smooth stage give the numpy evaluation's cost and peaks
-    (Ms within the log-sum-exp's bias ln(n)/rho)."""
+    (Ms within the log-sum-exp's bias ln(n)/rho), without and with the speed lead."""
     import casadi as ca
 
     from seadrive.analysis.tuning.cascade import CascadeProblem, cascade_start
@@ -253,6 +254,9 @@ def test_smooth_problem_is_the_numpy_problem(tushev, el_plants):
 
     prob = CascadeProblem(tushev, "elevation", el_plants, TuneSection())
     x0 = cascade_start(tushev, "elevation", [0.42])
+    if lead is not None:
+        x0.update(speed_lead_hz=lead[0], speed_lead_ratio=lead[1])
+    x0 = prob.box.values(prob.box.to_search(x0))  # the point in the box (speed_filter_hz 1000 -> 900)
     nlp = build_nlp(prob, rho=1000.0)
     g = np.asarray(ca.Function("g", [nlp["x"]], [nlp["g"]])(np.append(prob.box.to_search(x0), 0.0))).reshape(-1)
     kinds = np.array(nlp["kinds"])
@@ -338,3 +342,110 @@ def test_cli_tune_dry_run(tushev_path, tmp_path, capsys):
     assert main(["tune", str(tushev_path), "--controller", "lqg", "--out", str(tmp_path), "--dry-run", "-q"]) == 0
     with pytest.raises(SystemExit):
         main(["tune", str(tushev_path), "--controller", "pid"])
+
+
+def _lead_design(tushev_path, hz: float = 20.0, ratio: float = 8.0, axis: str = "elevation"):
+    table, _ = read_design_tables(tushev_path)
+    t = copy.deepcopy(table)
+    t["controller"]["cascade"][axis].update({"speed_lead_hz": hz, "speed_lead_ratio": ratio})
+    return parse_design(t, "lead.toml")
+
+
+def test_speed_lead_is_in_every_form_of_the_loop(tushev_path):
+    """The speed loop's phase lead: unit gain at DC and, at the frequency Tustin maps onto
+    sqrt(wz wp), the closed-form peak phase asin((r-1)/(r+1)); the same ``K(z)`` in the block-wise
+    response, the state-space interconnection, the zeros and poles the Nyquist count uses, and the
+    run-time CasADi update's linearisation."""
+    from seadrive.controllers.cascade.loops import _k_fr, _lead_poly
+    from seadrive.controllers.cascade.runtime import CascadeController
+    from seadrive.controllers.cascade.synthesis import design_cascade
+
+    d = _lead_design(tushev_path)
+    cd = design_cascade(d, "scheduled", step=False, evaluate=False)
+    g = cd.gains_at("elevation", 0.3)
+    assert g.lead == pytest.approx((2 * math.pi * 20.0, 2 * math.pi * 160.0))
+    assert cd.gains_at("azimuth", 0.3).lead is None
+    num, den = _lead_poly(*g.lead, g.dt)
+    assert np.polyval(num, 1.0) / np.polyval(den, 1.0) == pytest.approx(1.0, rel=1e-12)
+    w_peak = 2 / g.dt * math.atan(math.sqrt(g.lead[0] * g.lead[1]) * g.dt / 2)
+    z_peak = np.exp(1j * w_peak * g.dt)
+    assert np.angle(np.polyval(num, z_peak) / np.polyval(den, z_peak)) == pytest.approx(math.asin(7 / 9), rel=1e-9)
+    f = np.array([0.05, 0.2, 2.0, 10.0, 40.0, 400.0])
+    z = np.exp(2j * np.pi * f * g.dt)
+    k_blocks = _k_fr(g, z)["K"]
+    k_ss = np.array([complex(np.asarray(controller_ss(g)(v)).reshape(-1)[0]) for v in z])
+    assert np.allclose(k_ss, k_blocks, rtol=1e-7)
+    kz, kp = _controller_zpk(g)
+    factored = np.prod(z[:, None] - kz[None, :], axis=1) / np.prod(z[:, None] - kp[None, :], axis=1)
+    ratio = k_blocks / factored
+    assert np.allclose(ratio, ratio[0], rtol=1e-4)  # the same zeros and poles, one constant gain (roots to ~1e-5)
+    lin = CascadeController(cd).linearization("elevation", 0.3)
+    k_rt = np.array([complex(np.asarray(lin(v)).reshape(-1)[0]) for v in z])
+    assert np.allclose(k_rt, -k_blocks, rtol=1e-7)
+    # the crossover rule holds with the lead in the speed loop: |N Cv D Pm| = 1 at the scaled target
+    m = loop_metrics(g, plant_models(d, "elevation", 0.3)[0])
+    assert m.stable
+
+
+def test_speed_lead_pole_beyond_the_rate_is_a_design_error(tushev_path):
+    from seadrive.controllers.cascade.synthesis import design_cascade
+
+    with pytest.raises(DesignError, match=r"\[controller.cascade.elevation\] speed_lead_hz x speed_lead_ratio"):
+        design_cascade(_lead_design(tushev_path, hz=100.0, ratio=10.0), step=False, evaluate=False)
+    table, _ = read_design_tables(tushev_path)
+    t = copy.deepcopy(table)
+    t["controller"]["cascade"]["elevation"]["speed_lead_ratio"] = 0.5
+    with pytest.raises(DesignError, match=r"speed_lead_ratio"):
+        parse_design(t, "x.toml")
+
+
+def test_stribeck_plant_is_the_friction_linearised_where_it_falls_fastest(tushev_path):
+    """``stribeck_slope_max`` is the largest ``-dg/dv`` of the Stribeck level (a fine grid's
+    finite differences); the set's Stribeck plant is the nominal one with that much negative
+    viscous damping: on a rigid axis an open-loop pole at ``exp(slope / J T)`` exactly; it is
+    judged on its margins only (its predicted error is NaN, outside the cost)."""
+    from seadrive.analysis.tuning.evaluate import cascade_paths, evaluate_axis
+    from seadrive.analysis.tuning.plants import axis_plants, case_design, uncertainty_cases
+    from seadrive.config.schema import TuneSection
+    from seadrive.controllers.cascade.synthesis import design_cascade
+    from seadrive.loads.friction import stribeck_level, stribeck_slope_max
+
+    d = _tushev_variant(tushev_path, mechanics="rigid")
+    lo = d.loads.elevation
+    vs = math.radians(lo.stribeck_speed_deg_s)
+    v = np.linspace(0.0, 3 * vs, 200001)
+    g = stribeck_level(v, lo.dry_friction_nm, lo.static_nm, vs)
+    assert stribeck_slope_max(lo) == pytest.approx(np.max(-np.diff(g) / np.diff(v)), rel=1e-6)
+    cases = uncertainty_cases(d, TuneSection(stribeck_fraction=1.0), stribeck=True)
+    assert [c.margins_only for c in cases].count(True) == 1 and cases[-1].stribeck == 1.0
+    assert len(uncertainty_cases(d, TuneSection(stribeck_fraction=1.0))) == len(cases) - 1  # asked for only
+    b = case_design(d, cases[-1]).loads.elevation.viscous_nm_s_rad
+    assert b == pytest.approx(lo.viscous_nm_s_rad - stribeck_slope_max(lo), rel=1e-12)
+    ap = axis_plants(d, "elevation", [cases[0], cases[-1]], [0.0], [0.0])
+    dt = ap.dt
+    poles = np.linalg.eigvals(np.asarray(ap.plants[0][1].A, float))
+    j = d.mount.elevation.inertia
+    assert np.max(np.abs(poles)) == pytest.approx(math.exp(-b / j * dt), rel=1e-9)
+    cd = design_cascade(d, step=False, evaluate=False)
+    ev = evaluate_axis(ap, cascade_paths([cd.gains_at("elevation", 0.0)], d))
+    assert np.all(np.isfinite(ev.rms_arcsec[..., 0])) and np.all(np.isnan(ev.rms_arcsec[..., 1]))
+    assert ev.worst_arcsec == pytest.approx(float(ev.rms_arcsec[..., 0].max()))
+    assert np.all(np.isfinite(ev.margins[0, 1, :3]))
+
+
+def test_export_tables_carry_the_speed_lead(tushev_path):
+    """The export's state names and schedule of a cascade with a speed lead: one more state on
+    that axis, the lead's Tustin coefficients as columns (the identity 1, 0, 0 on the other)."""
+    from seadrive.controllers.cascade.loops import _lead_poly
+    from seadrive.controllers.cascade.runtime import CascadeController
+    from seadrive.controllers.cascade.synthesis import design_cascade
+    from seadrive.controllers.export.tables import schedule_table, state_names
+
+    ctl = CascadeController(design_cascade(_lead_design(tushev_path), step=False, evaluate=False))
+    names = state_names(ctl)
+    assert len(names) == ctl.n_state and sum("speed_lead" in n for n in names) == 1
+    tab = schedule_table(ctl)
+    row = dict(zip(tab["columns"], tab["rows"][0], strict=True))
+    num, den = _lead_poly(*ctl.cascade.elevation.gains[0].lead, ctl.dt)
+    assert (row["el_lead_b0_1"], row["el_lead_b1_1"], row["el_lead_a1_1"]) == pytest.approx((num[0], num[1], den[1]))
+    assert (row["az_lead_b0_1"], row["az_lead_b1_1"], row["az_lead_a1_1"]) == (1.0, 0.0, 0.0)

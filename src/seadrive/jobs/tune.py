@@ -73,7 +73,8 @@ def tuned_fragment(res: Any, folder: Path) -> str:
             sec = axis_section(d, ax, vals)
             lines.append(f"[controller.cascade.{ax}]")
             for key in ("speed_bandwidth_hz", "position_bandwidth_hz", "speed_integral_ratio", "position_integral_ratio",
-                        "speed_filter_hz", "observer_bandwidth_hz", "notch_width", "notch_depth", "notch_frequency_ratio"):
+                        "speed_filter_hz", "observer_bandwidth_hz", "notch_width", "notch_depth", "notch_frequency_ratio", "speed_lead_hz",
+                        "speed_lead_ratio"):
                 if key in vals or (key == "position_integral_ratio" and "position_integral" in vals):
                     lines.append(f"{key} = {_toml_value(float(getattr(sec, key)))}")
             lines.append("")
@@ -117,7 +118,7 @@ def _worst_points(res: Any) -> list[tuple[float, float]]:
     az_grid = [float(a) for a in d.study.az_deg.values()]
     los_grid = [float(a) for a in d.study.los_az_deg()]
     for which in ("before", "after"):
-        los = res.predicted[which]["los"].max(axis=2)
+        los = np.nanmax(res.predicted[which]["los"], axis=2)
         k, a = np.unravel_index(int(np.argmax(los)), los.shape)
         az = az_grid[los_grid.index(res.check_az_deg[a])] if res.check_az_deg[a] in los_grid else az_grid[0]
         p = (az, float(res.check_el_deg[k]))

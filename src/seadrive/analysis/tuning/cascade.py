@@ -29,8 +29,8 @@ __all__ = [
 
 def cascade_box(design: Design, axis: str) -> Box:
     """The free parameters of one axis: speed crossover, PI zero, position gain and integral,
-    observer bandwidth (observer on), speed-filter corner, notch width, depth and frequency
-    (two-mass axis)."""
+    speed-filter corner, the speed loop's phase lead (zero and pole/zero ratio; ratio 1: no
+    lead), observer bandwidth (observer on), notch width, depth and frequency (two-mass axis)."""
     rate = getattr(design.require("drive"), axis).sample_rate_hz
     spec = cascade_spec(design)
     ps = [
@@ -39,6 +39,9 @@ def cascade_box(design: Design, axis: str) -> Box:
         Parameter("speed_integral_ratio", 1.2, 200.0),
         Parameter("position_integral", 0.0, 1.0, log=False),  # 1 / position_integral_ratio (0: P)
         Parameter("speed_filter_hz", 10.0, 0.45 * rate),
+        # the lead's pole (zero x ratio) must stay below 0.45 x the rate: 0.02 x rate x 20
+        Parameter("speed_lead_hz", 0.5, 0.02 * rate),
+        Parameter("speed_lead_ratio", 1.0, 20.0),
     ]
     if spec.observer:
         ps.append(Parameter("observer_bandwidth_hz", 0.05, 0.2 * rate))
@@ -56,6 +59,9 @@ def _axis_values(ax: CascadeAxis) -> dict[str, float]:
         "position_integral": 1.0 / ax.position_integral_ratio if ax.position_integral_ratio > 0 else 0.0,
         "speed_filter_hz": ax.speed_filter_hz, "observer_bandwidth_hz": ax.observer_bandwidth_hz,
         "notch_width": ax.notch_width, "notch_depth": ax.notch_depth, "notch_frequency_ratio": ax.notch_frequency_ratio,
+        # no lead (ratio 1): the search starts from a zero at the speed target
+        "speed_lead_hz": ax.speed_lead_hz if ax.speed_lead_hz > 0 else ax.speed_bandwidth_hz,
+        "speed_lead_ratio": ax.speed_lead_ratio if ax.speed_lead_hz > 0 else 1.0,
     }
 
 
@@ -125,6 +131,10 @@ class CascadeProblem:
             self._pm_fr = [_ss_response(pm_ref, z)] * len(ap.els)
         # the synthesis' own allowances (it must meet the spec at scale 1 on the tuned keys), and a
         # little more: the check reads the margins with the exact Nyquist-grade evaluation
+        # the Nyquist count on the nominal plants and on those judged on their margins only (the
+        # Stribeck plant: open-loop unstable, where Ms alone does not say the loop is stable)
+        self._count = [(i, ap.nominal[i]) for i in range(len(ap.els))] + [
+            (i, ap.plants[i][j]) for j, c in enumerate(ap.cases) if c.margins_only for i in range(len(ap.els))]
         self.limits = (self.spec.gain_margin_db + 0.02, self.spec.phase_margin_deg + 0.1, self.spec.ms_max - 0.005,
                        tune.mt_max - 0.005, tune.disk_margin_min + 0.002)
 
@@ -140,7 +150,7 @@ class CascadeProblem:
         gs = self.gains(values)
         d2 = with_cascade_axis(self.design, self.axis, values)
         ev = evaluate_axis(self.ap, cascade_paths(gs, d2))
-        stable = all(_stable(g, p) for g, p in zip(gs, self.ap.nominal, strict=True)) if stability else True
+        stable = all(_stable(gs[i], p) for i, p in self._count) if stability else True
         return ev, stable, gs
 
     def evaluate(self, values: dict[str, float]) -> tuple[float, float, bool]:
@@ -151,5 +161,5 @@ class CascadeProblem:
             return math.inf, math.inf, False
         short = ev.violation(*self.limits)
         # the Nyquist count only where it decides (a shortfall already costs the objective)
-        stable = short > 0 or all(_stable(g, p) for g, p in zip(gs, self.ap.nominal, strict=True))
+        stable = short > 0 or all(_stable(gs[i], p) for i, p in self._count)
         return ev.worst_arcsec, short, stable
