@@ -307,7 +307,7 @@ def export_markdown(ctl, table: dict[str, Any], spaces: dict[str, Any] | None, e
                             "angle -> torque; `full`: every linear input), the plant family, the schedule",
                             tables_what="the gains per elevation with units; everything here, machine-readable"),
         *_md_diagram(),
-        *_md_equations(sp),
+        *_md_equations(ctl, sp),
         *_md_numbers(ctl, sp),
         *_md_discretisation(m_az),
     ]
@@ -343,7 +343,7 @@ def _md_diagram() -> list[str]:
     ]
 
 
-def _md_equations(sp: Any) -> list[str]:
+def _md_equations(ctl: Any, sp: Any) -> list[str]:
     """``EXPORT.md``: the difference equations, with the paths the spec ``sp`` switches on."""
     return [
         "## Difference equations (sample k; per axis; all coefficients in `schedule.csv`, interpolated in the "
