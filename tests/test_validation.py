@@ -554,3 +554,30 @@ def test_several_missing_keys_are_reported_together(tmp_path):
             "[drive.elevation] torque_max_nm", "[drive.elevation] speed_max_deg_s")
     p.write_text(BASE.read_text().replace("inertia_el0 = 1600.0", ""))
     refused(["disturbances", str(p), "--dry-run"], "[mount.azimuth] inertia_el0: missing required key")
+
+
+# the tracking camera's bad input: each refused with one line naming the key, and the value just
+# inside each limit accepted (the check is where the specification puts it, not broader)
+TRACKER = DESIGNS / "tushev2015_tracker.toml"
+
+
+@pytest.mark.parametrize(
+    ("body", "ok", "needles"),
+    [  # bandwidth_hz = 0.2 Hz, 100 Hz frames, 3 x the RSS of the default [ins] errors = 187.4 arcsec
+        ("[tracker]\nrate_hz = 0.39\nexposure_s = 0.002\n", "[tracker]\nrate_hz = 0.4\n",
+         ("[tracker]: rate_hz = 0.39", "expected a frame rate >= 2 x the outer loop's bandwidth_hz = 0.2 Hz")),
+        ("[tracker]\nlatency_s = 0.1001\n", "[tracker]\nlatency_s = 0.1\n",
+         ("[tracker]: latency_s = 0.1001", "expected <= 10 frame periods (0.1 s at 100 Hz)")),
+        ("[tracker]\nfov_arcsec = 187.0\n", "[tracker]\nfov_arcsec = 188.0\n",
+         ("[tracker] fov_arcsec = 187", "expected a field at least the open-loop (INS) pointing error",
+          "187.4 arcsec")),
+        ("[tracker]\nnoise_arcsec = -0.1\n", "[tracker]\nnoise_arcsec = 0.0\n",
+         ("[tracker] noise_arcsec = -0.1", "expected a finite number >= 0")),
+    ],
+)
+def test_bad_tracking_camera_is_one_line_naming_the_key(tmp_path, body, ok, needles):
+    p = derived(tmp_path, "cam", body, TRACKER)
+    refused(["simulate", str(p), "--dry-run", "--out", str(tmp_path / "o")], str(p), *needles)
+    from seadrive.config.loader import load_design
+
+    assert load_design(derived(tmp_path, "camok", ok, TRACKER)).tracker is not None
