@@ -127,13 +127,28 @@ def cached_outer_loop(design: Design, controller) -> dict:
         try:
             doc = json.loads(data)
             if doc.get("digest") == digest:
-                return doc
+                return _with_noise(doc, design.require("tracker").noise_arcsec)
         except ValueError:
             pass
     od = design_for(design, controller)
     doc = {"digest": digest, "gain": [od.gain["x"], od.gain["y"]], "design": od.to_dict()}
     cache.store("outer", material, json.dumps(doc).encode(), ".json")
     return doc
+
+
+def _with_noise(doc: dict, noise_arcsec: float) -> dict:
+    """A cached outer-loop document with the predicted noise of *this* design's centroid noise:
+    the cache key leaves the noise out (the loop does not depend on it), so the stored
+    ``noise_rms_arcsec`` is that of whichever design stored it; the per-loop noise gains are
+    noise-free and give it back exactly as :meth:`OuterLoopDesign.noise_rms` computes it."""
+    import math
+
+    from ..units import ARCSEC
+
+    loops = doc["design"]["loops"]
+    worst = [max(lp["noise_gain"] for lp in loops if lp["axis"] == a) for a in ("x", "y")]
+    rms = noise_arcsec * ARCSEC * math.hypot(*worst) / ARCSEC
+    return {**doc, "design": {**doc["design"], "noise_rms_arcsec": rms}}
 
 
 class Simulator:
@@ -303,65 +318,81 @@ class Simulator:
         """
         import time
 
-        from .metrics import pointing_errors
-
         t_start = time.perf_counter()
         sc = scenario if scenario is not None else self.scenario(target, duration_s, seed, label)
-        label = sc.label
-        c = sc.conditions
         t_inputs = time.perf_counter() - t_start
         ref = sc.ref
         x0 = self.plant.x0(float(ref.az[0]), float(ref.el[0]), float(ref.az_rate[0]), float(ref.el_rate[0]))
         t1 = time.perf_counter()
-        track = None
-        if self.tracker is not None:
-            from .tracking import estimator_inputs, exo_views, exogenous_matrix
+        cam = self._camera_inputs(sc) if self.tracker is not None else None
+        ro, track = self._closed_loop(sc, x0, cam)
+        t_loop = time.perf_counter() - t1
+        return self._result(sc, ro, track, None if cam is None else cam[2], {"inputs_s": t_inputs, "loop_s": t_loop})
 
-            cam = self.tracker.camera
-            Y = exogenous_matrix(sc.y_ext)  # the loop's rows, filled in place
-            u_true, cam_ex, est = exo_views(Y, sc.y_ext.shape[1])
-            u_true[:] = 0.0
-            exp_idx = cam.exposed(c.n)  # the camera reads only these samples
-            u_true[exp_idx] = sc.true_direction(exp_idx)[exp_idx]
-            cam.exogenous(c.n, cam_ex)
-            estimator_inputs(sc, self.tracker, cam_ex, est)
-        if self.symbolic and self.tracker is not None:
+    # ----------------------------------------------------------------------------------
+    # the steps of a run
+    def _camera_inputs(self, sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The tracked loop's exogenous rows, filled in place: ``(Y, u_true, cam_ex, est)``, the
+        whole matrix and its views: the target's true direction at the samples the camera exposes
+        (zero elsewhere), the camera's noise and dropouts, the estimator's inputs."""
+        from .tracking import estimator_inputs, exo_views, exogenous_matrix
+
+        cam = self.tracker.camera
+        n = sc.conditions.n
+        Y = exogenous_matrix(sc.y_ext)
+        u_true, cam_ex, est = exo_views(Y, sc.y_ext.shape[1])
+        u_true[:] = 0.0
+        exp_idx = cam.exposed(n)  # the camera reads only these samples
+        u_true[exp_idx] = sc.true_direction(exp_idx)[exp_idx]
+        cam.exogenous(n, cam_ex)
+        estimator_inputs(sc, self.tracker, cam_ex, est)
+        return Y, u_true, cam_ex, est
+
+    def _closed_loop(self, sc: Scenario, x0: np.ndarray, cam) -> tuple:
+        """The closed loop from ``x0``: the compiled (or VM) loop of a symbolic controller, with the
+        camera inside it when ``cam`` (:meth:`_camera_inputs`) is given, or the Python-stepped
+        loop of any other controller (the camera then a :class:`~seadrive.sim.tracking.PythonTracker`).
+        Returns the rollout and the tracker's per-sample outputs (``None`` without a camera)."""
+        c = sc.conditions
+        if self.symbolic:
+            self.controller.reset()
+            c0 = np.asarray(self.controller.x0(), float)
+            if cam is None:
+                return rollout(self.spec, x0, c0, c.w, sc.y_ext, fn=self._fn, lib=self._lib,
+                               backend="c" if self._lib is not None else "vm"), None
             from .tracking import tracked_rollout
 
-            self.controller.reset()
-            c0 = np.asarray(self.controller.x0(), float)
-            ro, track = tracked_rollout(self.spec, self.tracker, x0, c0, c.w, sc.y_ext, u_true, cam_ex, est, Y=Y,
-                                        fn=self._fn, lib=self._lib)
-        elif self.symbolic:
-            self.controller.reset()
-            c0 = np.asarray(self.controller.x0(), float)
-            ro = rollout(self.spec, x0, c0, c.w, sc.y_ext, fn=self._fn, lib=self._lib,
-                         backend="c" if self._lib is not None else "vm")
-        else:
-            prep = getattr(self.controller, "prepare", None)
-            if prep is not None:
-                prep(ref)
-            outer = None
-            y_ext = sc.y_ext
-            if self.tracker is not None:
-                from .tracking import PythonTracker
+            Y, u_true, cam_ex, est = cam
+            return tracked_rollout(self.spec, self.tracker, x0, c0, c.w, sc.y_ext, u_true, cam_ex, est, Y=Y,
+                                   fn=self._fn, lib=self._lib)
+        prep = getattr(self.controller, "prepare", None)
+        if prep is not None:
+            prep(sc.ref)
+        outer = None
+        y_ext = sc.y_ext
+        if cam is not None:
+            from .tracking import PythonTracker
 
-                y_ext = sc.y_ext.copy()
-                outer = PythonTracker(self.tracker, y_ext, u_true, cam_ex, est)
-            ro = rollout_python(self.spec, self.controller, x0, c.w, y_ext, lib=self._lib, outer=outer)
-            if outer is not None:
-                track = outer.out
-        t_loop = time.perf_counter() - t1
+            y_ext = sc.y_ext.copy()
+            outer = PythonTracker(self.tracker, y_ext, cam[1], cam[2], cam[3])
+        ro = rollout_python(self.spec, self.controller, x0, c.w, y_ext, lib=self._lib, outer=outer)
+        return ro, None if outer is None else outer.out
+
+    def _result(self, sc: Scenario, ro, track, cam_ex, timing: dict) -> SimResult:
+        """The run's :class:`SimResult`: the pointing errors (the drive's ``los`` against the
+        reference plus the camera loop's correction, when there is one), the series and the info."""
+        from .metrics import pointing_errors
+
+        c, ref = sc.conditions, sc.ref
         ia, ie = self.plant.index("az"), self.plant.index("el")
         az, el = ro.x[:, ia], ro.x[:, ie]
-        sim = self.design.simulation
         ref_az, ref_el = np.asarray(ref.az, float), np.asarray(ref.el, float)
         correction = None
         if track is not None:  # the drive follows the corrected reference: its los is against that
             correction = track[:, :2].T.copy()
             ref_az, ref_el = ref_az + correction[0], ref_el + correction[1]
         errs = pointing_errors(
-            ro.t, ref_az, ref_el, az, el, sim.settle_s,
+            ro.t, ref_az, ref_el, az, el, self.design.simulation.settle_s,
             target_az=sc.target_az, target_el=sc.target_el, euler=c.euler, mount=self.design.mount,
             keep=sc.visible(),
         )
@@ -384,13 +415,12 @@ class Simulator:
             tracker=None if track is None else np.vstack([track[:, 2:].T, cam_ex[:, 3]]),
             info={
                 "design": self.design.name,
-                "target": label,
+                "target": sc.label,
                 "backend": ro.backend,
                 "substeps": self.substeps,
                 "rk4_step_s": self.spec.dt / self.substeps,
                 "variable_inertia": self.variable_inertia,
-                "inputs_s": t_inputs,
-                "loop_s": t_loop,
+                **timing,
                 **({"tracker": self.outer["design"]} if self.outer is not None else {}),
                 **({"attitude": c.attitude.to_dict()} if c.attitude is not None else {}),
                 **sc.visibility_info(),
