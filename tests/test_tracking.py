@@ -62,23 +62,74 @@ def _perfect_ins(ins):
     return dc.replace(ins, **{f.name: 0.0 for f in dc.fields(ins) if f.name.endswith("_arcsec")}, arw_deg_rthr=0.0)
 
 
+def _seen_through_the_outer_loop(run, sim) -> float:
+    """The on-sky RMS (arcsec, after settle_s) that a run's drive error (``run``: no camera, a
+    perfect INS; image axes: the azimuth error on the sky and the elevation error) becomes under
+    ``sim``'s outer loop, by the closed form: each axis filtered by the loop's sensitivity
+    ``S = 1/(1 + L)`` at the drive rate, ``L = g z^F/(z^F - 1) H T B z^-L / F`` (``T`` the drive's
+    closed loop at the target's elevation, ``H`` the frame's hold, ``B`` the exposure average:
+    the camera-rate loop of seadrive.controllers.outer without its aliases, which matter only
+    where S is 1), applied by FFT to the whole record."""
+    from seadrive.controllers.outer import inner_loops
+
+    cam, g = sim.tracker.camera, sim.tracker.gain
+    inner, _ = inner_loops(sim.controller, sim.design)
+    el = float(np.degrees(np.median(run.target_el)))
+    n = run.t.size
+    z = np.exp(1j * 2 * np.pi * np.fft.rfftfreq(n))
+    z[0] = np.exp(1e-9j)
+
+    def fir(m):  # sum_{i<m} z^-i
+        return (1.0 - z ** (-m)) / (1.0 - 1.0 / z)
+
+    keep = run.t >= run.settle_s
+    ms = 0.0
+    for axis, key in (("x", "azimuth"), ("y", "elevation")):
+        t_z = min(inner[axis], key=lambda lp: abs(lp.el_deg - el)).response(z)
+        q = fir(cam.frame) * t_z * fir(cam.exposure) / cam.exposure * z ** (-cam.latency)
+        zf = z**cam.frame
+        s = 1.0 / (1.0 + g * zf / (zf - 1.0) * q / cam.frame)
+        e = np.fft.irfft(np.fft.rfft(run.errors.series[key]) * s, n)
+        ms += float(np.mean(e[keep] ** 2))
+    return float(np.sqrt(ms)) / ARCSEC
+
+
 def test_perfect_camera_removes_the_ins_error(base):
-    """Truth: with a perfect camera (no noise, no latency, a one-sample exposure, which allows a
-    1 Hz outer loop) the on-sky error with the navigation-grade INS equals the on-sky error with a
-    perfect INS and the same camera loop (the loop removes the attitude error): total_los RMS to
-    0.01 arcsec after the estimator's acquisition (20 s; measured: equal to 1e-4), its maximum, one
-    sample, to 0.1 (measured 0.065); the INS's error is 70 arcsec without the camera. What is left
-    is the INS's angle random walk above the loop's bandwidth (at 0.5 Hz the RMS differs by 0.025)."""
+    """Truth: a perfect camera (no noise, no latency, a one-sample exposure, which allows a 1 Hz
+    outer loop) removes the INS's error: with the navigation-grade INS (70 arcsec on the sky
+    without the camera) the on-sky error equals, to 0.01 arcsec RMS after the estimator's
+    acquisition (20 s), (a) the on-sky error with a perfect INS and the same camera loop
+    (measured: 0.003) and (b) the drive error of a perfect-INS run without the camera seen
+    through the outer loop's sensitivity, by the closed form (measured: 0.002). The camera loop
+    acts on everything it sees, the drive's own error in its band too: the drive error itself
+    (0.84 arcsec) is not the on-sky error (1.00 at 1 Hz, 0.88 at 0.2 Hz, each matched by the
+    closed form to 1e-3). The maximum, one sample, to 0.1 (measured 0.03)."""
     d0, sim0 = base
     d = dc.replace(d0, simulation=dc.replace(d0.simulation, duration_s=60.0, settle_s=20.0),
                    tracker=dc.replace(d0.tracker, noise_arcsec=0.0, latency_s=0.0, exposure_s=0.0005, bandwidth_hz=1.0))
-    real = Simulator(d, sim0.controller).run()
+    sim = Simulator(d, sim0.controller)
+    real = sim.run()
     perfect = Simulator(dc.replace(d, ins=_perfect_ins(d.ins)), sim0.controller).run()
+    drive = Simulator(dc.replace(d, ins=_perfect_ins(d.ins), tracker=None), sim0.controller).run()
     a, b = real.errors.stats["total_los"], perfect.errors.stats["total_los"]
     assert abs(a.rms - b.rms) < 0.01 and abs(a.max - b.max) < 0.1
-    assert b.rms < 1.5
+    predicted = _seen_through_the_outer_loop(drive, sim)
+    assert abs(a.rms - predicted) < 0.01
+    assert abs(predicted - drive.errors.stats["los"].rms) > 0.1  # the loop's action on the drive error is counted
     untracked = Simulator(dc.replace(d, tracker=None), sim0.controller).run()
     assert untracked.errors.stats["total_los"].rms > 30.0
+
+
+def test_the_cached_outer_loop_predicts_this_designs_noise(base):
+    """The outer loop is cached without the centroid noise (the loop does not depend on it); its
+    predicted noise is this design's: linear in the noise, zero without it, whichever design
+    stored the cache entry."""
+    from seadrive.sim.simulator import cached_outer_loop
+
+    d0, sim0 = base
+    rms = [cached_outer_loop(dc.replace(d0, tracker=dc.replace(d0.tracker, noise_arcsec=s)), sim0.controller)
+           ["design"]["noise_rms_arcsec"] for s in (0.0, 0.3, 0.6)]
+    assert rms[0] == 0.0 and rms[1] > 0.0 and rms[2] == pytest.approx(2.0 * rms[1], rel=1e-12)
 
 
 def test_camera_noise_alone_matches_the_noise_bandwidth(base):
