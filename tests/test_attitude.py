@@ -31,12 +31,13 @@ def _truth(filt: AxisFilter, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]
     return at_meas, at_arr
 
 
-@pytest.mark.parametrize("latency", [0.0, 0.03])
+@pytest.mark.parametrize("latency", [0.0, 0.03, 0.09])
 def test_fused_error_variance_is_the_steady_state_covariance(latency):
     """Truth: on a still ship the fused attitude error (INS error minus the filter's estimate,
     carried to the fix's arrival) has the variance the filter predicts, C P C' of the
     steady-state Riccati solution (python-control dlqe, updated, carried over the latency); to
-    10 % (measured: a few %)."""
+    10 % (measured: a few %). The 90 ms latency is there so that the carrying over counts: it adds
+    19 % to the predicted variance (30 ms: 6 %, inside the tolerance)."""
     m = axis_models(Ins(arw_deg_rthr=0.02), 0.0)[0]  # a random walk large enough to matter
     filt = AxisFilter(m, period=0.1, noise=2.0 * ARCSEC, latency=latency)
     n = 15_000
