@@ -224,34 +224,50 @@ class Simulator:
             encoder_step=self.sensors.encoder_step,
             torque_limit=self.torque_limit,
         )
-        self.tracker = None
-        self.outer = None
-        if design.tracker is not None:  # the camera and the outer loop around this controller
-            from ..plant.camera import CameraSpec
-            from .tracking import TrackerLoop, tracked_period_function
+        self.outer, self.tracker = self._tracker_loop()
+        self._fn, self._lib = self._build_loop()
 
-            self.outer = cached_outer_loop(design, self.controller)
-            from .tracking import prior_ratio
+    def _tracker_loop(self) -> tuple[dict | None, object]:
+        """With ``[tracker]``: the outer loop designed around this controller (cached) and the
+        camera loop it runs (:class:`~seadrive.sim.tracking.TrackerLoop`); ``(None, None)``
+        without."""
+        design = self.design
+        if design.tracker is None:
+            return None, None
+        from ..plant.camera import CameraSpec
+        from .tracking import TrackerLoop, prior_ratio
 
-            tr = design.tracker
-            drive = design.goal.los_rms_arcsec or 1.0
-            self.tracker = TrackerLoop(CameraSpec.from_design(design), float(min(self.outer["gain"])),
-                                       prior_ratio(design.ins, design.ship.latitude_deg, tr.noise_arcsec, tr.rate_hz, drive))
+        outer = cached_outer_loop(design, self.controller)
+        tr = design.tracker
+        drive = design.goal.los_rms_arcsec or 1.0
+        tracker = TrackerLoop(CameraSpec.from_design(design), float(min(outer["gain"])),
+                              prior_ratio(design.ins, design.ship.latitude_deg, tr.noise_arcsec, tr.rate_hz, drive))
+        return outer, tracker
+
+    def _build_loop(self) -> tuple[ca.Function, object]:
+        """The period function (with the camera and the outer loop inside it for a symbolic
+        controller with ``[tracker]``) and, for the ``auto``/``c`` backends, its compiled loop (for
+        a Python-stepped controller the plant's hold driver); ``None`` when the C build fails
+        under ``auto`` (the loop then runs in the CasADi VM)."""
         tracked = self.tracker is not None and self.symbolic
-        self._fn = tracked_period_function(self.spec, self.tracker) if tracked else period_function(self.spec)
-        self._lib = None
-        if self.backend in ("auto", "c"):
-            try:  # the whole loop, or for a Python-stepped controller the plant's hold driver
-                if tracked:
-                    from .tracking import compile_tracked
+        if tracked:
+            from .tracking import compile_tracked, tracked_period_function
 
-                    self._lib = compile_tracked(self._fn, self.spec.n_ext)
+            fn = tracked_period_function(self.spec, self.tracker)
+        else:
+            fn = period_function(self.spec)
+        lib = None
+        if self.backend in ("auto", "c"):
+            try:
+                if tracked:
+                    lib = compile_tracked(fn, self.spec.n_ext)
                 else:
-                    self._lib = compile_rollout(self._fn, n_ext=self.spec.n_ext) if self.symbolic else compile_hold(self.spec)
+                    lib = compile_rollout(fn, n_ext=self.spec.n_ext) if self.symbolic else compile_hold(self.spec)
             except RuntimeError as exc:
                 if self.backend == "c":
                     raise
-                warnings.warn(f"{exc}; the closed loop runs in the CasADi VM", RuntimeWarning, stacklevel=2)
+                warnings.warn(f"{exc}; the closed loop runs in the CasADi VM", RuntimeWarning, stacklevel=3)
+        return fn, lib
 
     # ----------------------------------------------------------------------------------
     def conditions(self, duration_s: float | None = None, seed: int | None = None) -> Conditions:
