@@ -9,7 +9,7 @@ DESIGN ?= designs/tushev2015.toml
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: report test lint bench clean
+.PHONY: report test lint bench mutations clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -45,6 +45,12 @@ $(BENCH_STAMP): pyproject.toml $(STAMP)
 # that they agree); BENCH_ARGS="--only mpc,nmpc" or "--quick" pass through to the runner
 bench: $(BENCH_STAMP)
 	$(PY) benchmarks/run.py $(BENCH_ARGS); rc=$$?; $(PY) benchmarks/table.py --update README.md; exit $$rc
+
+# the mutation check of the rewritten tests: each bug of tests/mutations.toml is applied to a
+# temporary copy of the repository (never to this tree) and its tests must fail there; one test
+# process at a time; writes benchmarks/mutations.json. MUTATIONS_ARGS="--only ID,ID" passes through
+mutations: $(STAMP)
+	$(PY) benchmarks/mutations.py $(MUTATIONS_ARGS)
 
 clean:
 	rm -rf results .pytest_cache

@@ -4,7 +4,8 @@
 repository and requires its tests to fail. Here, fast, on the current source: every original
 snippet still occurs exactly once in its file, the mutated file still parses (a mutation that
 is a syntax error would "kill" by an import error, proving nothing), the mutation is a change
-of the package's source (not of a test), and every named test exists.
+of the package's source (not of a test; the one exception: tests/conftest.py's hook that says
+a skipped browser test loudly, which is what its test checks), and every named test exists.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def test_there_is_a_mutation_for_every_rewritten_test():
 @pytest.mark.parametrize("m", MUTATIONS, ids=[m["id"] for m in MUTATIONS])
 def test_mutation_applies_once_and_parses(m):
     path = ROOT / m["file"]
-    assert m["file"].startswith("src/seadrive/") and path.is_file(), m["file"]
+    # the package's source; the one exception is the suite's own hook that says a skip loudly
+    assert (m["file"].startswith("src/seadrive/") or m["file"] == "tests/conftest.py") and path.is_file(), m["file"]
     text = path.read_text()
     assert text.count(m["original"]) == 1, f"{m['id']}: the original snippet occurs {text.count(m['original'])} times"
     mutated = text.replace(m["original"], m["replacement"])

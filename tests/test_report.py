@@ -17,6 +17,7 @@ import re
 import shutil
 import socket
 import subprocess
+import sys
 import time
 import urllib.request
 from html.parser import HTMLParser
@@ -399,6 +400,23 @@ def test_report_in_headless_chromium(built, tmp_path):
     caps = [t["caption"] for t in info["tables"]]
     assert any("Table III" in c for c in caps) and any("Every parameter" in c for c in caps)
     assert all(t["rows"] >= 2 for t in info["tables"])
+
+
+def test_a_skipped_chromium_test_is_said_loudly(tmp_path):
+    """Without Chromium (outside CI) the browser test above is skipped, and pytest's summary says
+    so in a red banner (tests/conftest.py): a run of a copy of the conftest on a test skipped with
+    the browser test's own reason prints the banner; a run without that skip does not."""
+    reason = next(m.kwargs["reason"] for m in test_report_in_headless_chromium.pytestmark if m.name == "skipif")
+    (tmp_path / "conftest.py").write_text((Path(__file__).parent / "conftest.py").read_text())
+    banner = "the report was NOT checked in headless Chromium"
+    for skipped in (True, False):
+        mark = f"@pytest.mark.skip(reason={reason!r})\n" if skipped else ""
+        (tmp_path / "test_browser.py").write_text(f"import pytest\n\n\n{mark}def test_browser():\n    pass\n")
+        p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
+                            str(tmp_path)], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=120, check=False)
+        assert p.returncode == 0, p.stdout + p.stderr
+        assert (banner in p.stdout) is skipped, p.stdout
 
 
 def test_a_refusing_command_is_listed_and_ends_the_report_with_one_line(tmp_path, capsys):
