@@ -33,6 +33,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -107,11 +108,19 @@ def run_tests(copy: Path, tests: list[str], cache: Path, timeout_s: float) -> di
     cmd = [sys.executable, "-m", "pytest", "-q", "-rfE", "-p", "no:cacheprovider", "-p", "no:xdist",
            "--tb=line", *tests]
     t0 = time.perf_counter()
+    # its own process group: a timeout or a stopped run ends pytest and what it started (Chromium, kernels)
+    p = subprocess.Popen(cmd, cwd=copy, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
     try:
-        p = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True, timeout=timeout_s, check=False)
-        rc, out = p.returncode, p.stdout + p.stderr
-    except subprocess.TimeoutExpired as exc:
-        rc, out = None, (exc.stdout or b"").decode(errors="replace") if isinstance(exc.stdout, bytes) else (exc.stdout or "")
+        out, _ = p.communicate(timeout=timeout_s)
+        rc = p.returncode
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, rc = p.communicate()[0], None
+    except BaseException:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        raise
     dt = time.perf_counter() - t0
     failed = sorted(set(_FAILED.findall(out)))
     tail = [ln for ln in out.strip().splitlines() if ln.strip()][-12:]
@@ -150,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run of the named tests")
     ap.add_argument("--timeout-s", type=float, default=1800.0, help="per pytest run (s)")
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stopped: the temporary folders are still removed
     muts = load(args.list)
     if args.only:
         want = set(args.only.split(","))
@@ -181,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
                 res = run_tests(Path(tmp), m["tests"], cache, args.timeout_s)
             v = verdict(m["tests"], res)
             print(f"  {v} in {res['seconds']} s" + (f": {', '.join(res['failed'])}" if res["failed"] else ""), flush=True)
-            doc["mutations"].append({k: m[k] for k in ("id", "guards", "file", "tests", "reason")} | {"status": v, **res})
+            doc["mutations"].append({k: m[k] for k in ("id", "guards", "file", "tests", "reason")}
+                                    | {"status": v, "commit": _commit(), **res})
             args.out.write_text(json.dumps(doc, indent=1) + "\n")  # after each one: a partial run keeps its results
     finally:
         shutil.rmtree(cache, ignore_errors=True)

@@ -65,9 +65,10 @@ def test_satellite_target_reproduces_the_sgp4_verification_output_tcppver():
     time in seconds, ERFA's two-part Julian date) reproduces every position and velocity of
     tcppver.out (Vallado et al. 2006) to 1 cm and 1e-8 km/s; where the set's deliberate error
     cases stop SGP4 (decay, bad eccentricity), seadrive refuses with a DesignError naming the
-    satellite instead of returning numbers."""
+    satellite instead of returning numbers: sample by sample, and as one run whose error comes
+    after good samples (one output step past the end of a set that stops on an error)."""
     ref, tles = _verification_set()
-    checked = refused = 0
+    checked = refused = runs_refused_late = 0
     for l1, l2 in tles:
         sat = Satrec.twoline2rv(l1, l2)
         y, mo, d, hmsf = erfa.d2dtf("UTC", 9, sat.jdsatepoch, sat.jdsatepochF)
@@ -85,8 +86,23 @@ def test_satellite_target_reproduces_the_sgp4_verification_output_tcppver():
             assert np.allclose(r[:, 0], row[1:4], atol=1e-5, rtol=0), (sat.satnum, row[0])
             assert np.allclose(v[:, 0], row[4:7], atol=1e-8, rtol=0), (sat.satnum, row[0])
             checked += 1
+        # the same times as one run: every row's numbers at once; where the set stops on an SGP4
+        # error (decay, eccentricity out of range), a run one output step longer is refused as a
+        # whole, though its first samples propagate
+        good = [row for row in rows if sat.sgp4_tsince(row[0])[0] == 0]
+        if not good:
+            continue
+        times = np.array([row[0] * 60.0 for row in good])
+        r, v = tgt.teme(times)
+        assert np.allclose(r.T, [row[1:4] for row in good], atol=1e-5, rtol=0), sat.satnum
+        assert np.allclose(v.T, [row[4:7] for row in good], atol=1e-8, rtol=0), sat.satnum
+        if len(good) >= 2 and sat.sgp4_tsince(nxt := 2 * good[-1][0] - good[-2][0])[0] != 0:
+            with pytest.raises(DesignError, match=f"satellite {sat.satnum}: SGP4 error"):
+                tgt.teme(np.append(times, nxt * 60.0))
+            runs_refused_late += 1
     assert checked > 500
     assert refused >= 1  # the set's degenerate orbits
+    assert runs_refused_late >= 5  # runs into the set's SGP4 errors (20413, 22312, 28350, 28872, 29141, 33333)
 
 
 # ---------------------------------------------------------------------------------------
