@@ -151,6 +151,16 @@ def _commit() -> str:
     return p.stdout.strip() + ("+changes" if dirty else "")
 
 
+def table(doc: dict[str, Any]) -> str:
+    """The README's result table (markdown) of a summary written by :func:`main`."""
+    lines = ["| mutation (the bug) | file | test(s) that must fail | result |", "| --- | --- | --- | --- |"]
+    for r in doc["mutations"]:
+        tests = "<br>".join(f"`{t.split('::')[0].removeprefix('tests/')}::{t.split('::')[1]}`" for t in r["tests"])
+        lines.append(f"| `{r['id']}`: {r['reason']} | `{r['file'].removeprefix('src/seadrive/')}` | {tests} | "
+                     f"{r['status']} ({r['seconds']:.0f} s) |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--list", type=Path, default=LIST, help="the mutation list (TOML)")
@@ -158,7 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=OUT, help="the JSON summary written")
     ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run of the named tests")
     ap.add_argument("--timeout-s", type=float, default=1800.0, help="per pytest run (s)")
+    ap.add_argument("--table", action="store_true", help="print the markdown table of --out's summary and stop")
     args = ap.parse_args(argv)
+    if args.table:
+        print(table(json.loads(args.out.read_text())))
+        return 0
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stopped: the temporary folders are still removed
     muts = load(args.list)
     if args.only:

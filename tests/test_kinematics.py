@@ -263,8 +263,8 @@ def test_demand_engine_equals_per_sample_maxima(tushev_demand):
 def test_highest_trackable_elevation_is_a_boundary_of_the_drive_limits(tushev_demand):
     """For grid azimuths (the worst one among them) the refined highest trackable elevation h is
     where a drive limit is reached: a target at h - 0.02 deg is trackable (every demand within its
-    ``[drive]`` limit, recomputed here on a one-point grid) and one at h + 0.02 deg is not, on the
-    limit that ``limited_by`` names."""
+    ``[drive]`` limit, recomputed here on a one-point grid) and one at h + 0.02 deg is not, on
+    every limit that ``limited_by`` names."""
     d, dem = tushev_demand
     j_worst = int(np.argmin([x if x is not None else 1e9 for x in dem.highest_el_deg]))
     limit_of = {"azimuth torque": ("az_torque", d.drive.azimuth.torque_max_nm),
@@ -275,12 +275,15 @@ def test_highest_trackable_elevation_is_a_boundary_of_the_drive_limits(tushev_de
         h = dem.highest_el_deg[j]
         assert h is not None and 60.0 < h < 89.0
         az = float(dem.az_deg[j])
-        q, lim = limit_of[dem.limited_by[j]]
+        names = dem.limited_by[j].split(", ")  # every limit exceeded just above h
+        assert set(names) <= set(limit_of), (az, names)
         for el, ok in ((h - 0.02, True), (h + 0.02, False)):
             one = dc.replace(d, study=dc.replace(d.study, az_deg=Range(az, az, 1.0), el_deg=Range(el, el, 1.0)))
             p = reference_demand(one, limit=False)
             assert bool(p.trackable[0, 0]) is ok, (az, el)
-            assert bool(getattr(p, q)[0, 0] <= lim) is ok, (az, el, q)
+            for name in names:
+                q, lim = limit_of[name]
+                assert bool(getattr(p, q)[0, 0] <= lim) is ok, (az, el, name)
 
 
 def test_pure_yaw_needs_no_inertial_torque():
