@@ -409,6 +409,27 @@ clean:
 """
 
 
+#: The row parser of both exports' ``replay.c`` (``NCOL`` numbers, comma-separated).
+REPLAY_PARSE_ROW_C = r"""static int parse_row(char *line, double *r)
+{
+    char *p = line;
+    char *end;
+    int i;
+    for (i = 0; i < NCOL; ++i) {
+        r[i] = strtod(p, &end);
+        if (end == p) return 0;
+        p = end;
+        while (*p == ' ' || *p == '\t') ++p;
+        if (i < NCOL - 1) {
+            if (*p != ',') return 0;
+            ++p;
+        }
+    }
+    while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') ++p;
+    return *p == '\0';
+}"""
+
+
 #: ``replay.c`` of the cascade export (``@NCOL@``: columns per row, ``@YS@``: the input assignments).
 _REPLAY_C = """/* replay.c: back-to-back test of the exported controller against the simulator.
  *
@@ -430,24 +451,7 @@ _REPLAY_C = """/* replay.c: back-to-back test of the exported controller against
 
 #define NCOL @NCOL@
 
-static int parse_row(char *line, double *r)
-{
-    char *p = line;
-    char *end;
-    int i;
-    for (i = 0; i < NCOL; ++i) {
-        r[i] = strtod(p, &end);
-        if (end == p) return 0;
-        p = end;
-        while (*p == ' ' || *p == '\\t') ++p;
-        if (i < NCOL - 1) {
-            if (*p != ',') return 0;
-            ++p;
-        }
-    }
-    while (*p == ' ' || *p == '\\t' || *p == '\\r' || *p == '\\n') ++p;
-    return *p == '\\0';
-}
+@PARSE_ROW@
 
 int main(int argc, char **argv)
 {
@@ -554,7 +558,7 @@ def replay_c(n_in: int = len(FIELDS)) -> str:
     """
     ys = "\n".join(f"        in.{cf} = r[{1 + i}];" for i, (_n, cf, _u, _d) in enumerate(FIELDS))
     ncol = 1 + n_in + 2
-    return _REPLAY_C.replace("@NCOL@", str(ncol)).replace("@YS@", ys)
+    return _REPLAY_C.replace("@PARSE_ROW@", REPLAY_PARSE_ROW_C).replace("@NCOL@", str(ncol)).replace("@YS@", ys)
 
 
 #: A two-function shim compiled beside ``controller.c`` for the software-in-the-loop run, so that

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..base import Measurement
-from .cgen import FIELDS
+from .cgen import FIELDS, REPLAY_PARSE_ROW_C
 from .replay import COLUMNS
 
 __all__ = ["record_states", "mpc_replay_csv", "read_mpc_replay", "mpc_replay_c"]
@@ -147,24 +147,7 @@ _REPLAY_C = r"""/* replay.c: back-to-back test of the exported MPC against the s
 #define NZ SEADRIVE_CTL_N_OBSERVER
 #define NCOL (1 + NIN + 2 + NZ + 2)
 
-static int parse_row(char *line, double *r)
-{
-    char *p = line;
-    char *end;
-    int i;
-    for (i = 0; i < NCOL; ++i) {
-        r[i] = strtod(p, &end);
-        if (end == p) return 0;
-        p = end;
-        while (*p == ' ' || *p == '\t') ++p;
-        if (i < NCOL - 1) {
-            if (*p != ',') return 0;
-            ++p;
-        }
-    }
-    while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') ++p;
-    return *p == '\0';
-}
+@PARSE_ROW@
 
 static double *read_rows(const char *path, size_t *n_out, double *tol)
 {
@@ -287,4 +270,4 @@ int main(int argc, char **argv)
 def mpc_replay_c() -> str:
     """``replay.c`` of an MPC export (anchored replay; see the module docstring)."""
     ins = "\n".join(f"        in.{cf} = r[{1 + i}];" for i, (_n, cf, _u, _d) in enumerate(FIELDS))
-    return _REPLAY_C.replace("@NIN@", str(len(FIELDS))).replace("@INPUTS@", ins)
+    return _REPLAY_C.replace("@PARSE_ROW@", REPLAY_PARSE_ROW_C).replace("@NIN@", str(len(FIELDS))).replace("@INPUTS@", ins)
