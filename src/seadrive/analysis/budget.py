@@ -7,12 +7,11 @@ import math
 import warnings
 from typing import Any
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
 from ..config.schema import Design
-from ..controllers.cascade.loops import AxisGains, loop_metrics
+from ..controllers.cascade.loops import AxisGains, loop_metrics, step_output
 from ..controllers.cascade.synthesis import (
     CascadeDesign,
     _closed_loop,
@@ -189,7 +188,7 @@ def disturbance_budget(cd: CascadeDesign, el_deg: float = 0.0, *, rigid: bool = 
         t = np.arange(int(round(1.0 / g.dt))) * g.dt
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            yd = control.step_response(dist, T=t).outputs.reshape(-1)
+            yd = step_output(dist, t.size)  # = control.step_response(dist, T=t).outputs
         peak = jump * float(np.max(np.abs(yd))) * on_sky / ARCSEC
         wn = _resonance(design, axis, el)
         row: dict[str, Any] = {

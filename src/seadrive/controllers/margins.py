@@ -40,6 +40,7 @@ __all__ = [
     "LoopRobustness",
     "nyquist_unstable_poles",
     "grid_margins",
+    "frd_margins",
     "disk_margin",
     "robustness",
 ]
@@ -168,6 +169,62 @@ def grid_margins(lz: NDArray[np.complex128], w: NDArray[np.float64]) -> tuple[fl
         if re < 0 and -re < 1:
             gm = min(gm, -20 * math.log10(-re))
     return gm, pm, wc, float(np.abs(1 / (1 + lz)).max())
+
+
+def frd_margins(lz: NDArray[np.complex128], w: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """``(gm, pm_deg, w_180, wc)`` of a sampled loop, python-control's ``stability_margins`` of
+    ``frd(lz, w)`` (``returnall=True``, its FRD method) computed the same way, faster.
+
+    The same interpolating spline of the response (``splprep``, ``s = 0``, weights
+    ``1 / (|L| + 0.001)``), the same sign changes on the grid and the same ``brentq`` roots of
+    the phase (``angle(-L)``) and of ``|L| - 1``, so the same numbers bit for bit; but the
+    spline is built once, evaluated over the grid in one call instead of point by point, and
+    the stability-margin search (``wms``, a ``minimize_scalar`` per local minimum of
+    ``|1 + L|``), which seadrive does not use, is left out.
+
+    Parameters
+    ----------
+    lz
+        The loop's frequency response ``L(e^{j w T})`` (complex) at ``w``.
+    w
+        Increasing angular frequencies (rad/s), at least two.
+
+    Returns
+    -------
+    gm, pm_deg, w_180, wc
+        Gain margins (factors) at the phase crossovers ``w_180`` (rad/s) where the loop is
+        on the negative real half-axis, and phase margins (deg) at the gain crossovers ``wc``
+        (rad/s), each sorted by frequency.
+    """
+    from scipy.interpolate import splev, splprep
+    from scipy.optimize import brentq
+
+    lz = np.asarray(lz, complex).reshape(-1)
+    w = np.asarray(w, float).reshape(-1)
+    if w.size < 2 or w.size != lz.size:
+        raise ValueError(f"frd_margins: expected at least two frequencies and as many responses, got {w.size} and {lz.size}")
+    if np.any(np.diff(w) <= 0):
+        raise ValueError("frd_margins: the frequencies must increase")
+    degree = 3 if w.size > 3 else w.size - 1
+    tck, _u = splprep(u=w, x=[lz.real, lz.imag], w=1.0 / (np.abs(lz) + 0.001), s=0.0, k=degree)
+
+    def resp(x):
+        x = np.asarray(x, float)
+        if x.size == 0:
+            return np.zeros(x.shape, complex)
+        re, im = splev(x, tck, der=0)
+        return re + 1.0j * im
+
+    on_grid = resp(w)
+    widx = np.where(np.diff(np.sign(np.angle(-on_grid))))[0]
+    widx = widx[np.real(resp(w[widx])) <= 0]
+    w_180 = np.array([brentq(lambda x: np.angle(-resp(x)), w[i], w[i + 1]) for i in widx])
+    widx = np.where(np.diff(np.sign(np.abs(on_grid) - 1)))[0]
+    wc = np.array([brentq(lambda x: np.abs(resp(x)) - 1, w[i], w[i + 1]) for i in widx])
+    with np.errstate(all="ignore"):  # |L| = 0 gives an infinite margin
+        gm = 1.0 / np.abs(resp(w_180))
+    pm = np.remainder(np.angle(resp(wc), deg=True), 360.0) - 180.0
+    return gm, pm, w_180, wc
 
 
 def disk_margin(lz: NDArray[np.complex128]) -> float:

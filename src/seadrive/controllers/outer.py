@@ -177,10 +177,11 @@ def _loop_metrics(inner: InnerLoop, cam: CameraSpec, gain: float, fc: float) -> 
     theta = 2 * np.pi * f * tf
     z = np.exp(1j * theta)
     lc = gain * z / (z - 1.0) * camera_plant(inner, cam, theta)
-    frd = control.frd(lc, 2 * np.pi * f)
+    from .margins import frd_margins  # python-control's FRD margins, bit for bit, faster
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        gm, pm, _sm, _w180, wc, _ws = control.stability_margins(frd, returnall=True)
+        gm, pm, _w180, wc = frd_margins(lc, 2 * np.pi * f)
     gm = np.asarray(gm, float)
     up = gm[gm > 1.0]
     gm_db = float(20 * np.log10(up.min())) if up.size else math.inf

@@ -126,14 +126,33 @@ def controller_ss(g: AxisGains) -> control.StateSpace:
 
 def _roots(poly: NDArray[np.float64]) -> NDArray[np.complex128]:
     """Roots of a polynomial, trailing zero coefficients taken as exact roots at 0."""
-    poly = np.trim_zeros(np.asarray(poly, float), "f")
-    nz = len(poly) - len(np.trim_zeros(poly, "b"))
-    r = np.roots(np.trim_zeros(poly, "b")) if len(np.trim_zeros(poly, "b")) > 1 else np.array([])
+    poly = np.asarray(poly, float).reshape(-1)
+    nonzero = np.flatnonzero(poly)  # the leading and trailing zeros trimmed (np.trim_zeros, faster)
+    if nonzero.size == 0:
+        return np.zeros(0, complex)
+    core = poly[nonzero[0] : nonzero[-1] + 1]
+    nz = len(poly) - 1 - int(nonzero[-1])
+    r = np.roots(core) if len(core) > 1 else np.array([])
     return np.concatenate([r.astype(complex), np.zeros(nz, complex)])
 
 
+_ZPK: dict[Any, tuple[NDArray, NDArray]] = {}
+
+
 def _controller_zpk(g: AxisGains) -> tuple[NDArray, NDArray]:
-    """Zeros and poles of ``K(z)`` block by block; the integrators' poles at ``z = 1`` exact."""
+    """Zeros and poles of ``K(z)`` block by block; the integrators' poles at ``z = 1`` exact.
+
+    Kept per gains (a pure function of ``g``: the synthesis asks for the same gains' roots
+    once per plant variant); copies are returned."""
+    if g not in _ZPK:
+        if len(_ZPK) > 4096:
+            _ZPK.clear()
+        _ZPK[g] = _controller_zpk_of(g)
+    zeros, poles = _ZPK[g]
+    return zeros.copy(), poles.copy()
+
+
+def _controller_zpk_of(g: AxisGains) -> tuple[NDArray, NDArray]:
     b = controller_blocks(g)
     (ncv, dcv), (ncp, dcp), (nd, dd), (nn, dn) = b["Cv"], b["Cp"], b["D"], b["N"]
     kth_n = np.polymul(ncv, np.polyadd(np.polymul(ncp, dd), np.polymul(nd, dcp)))
@@ -246,17 +265,20 @@ def frequency_grid(dt: float, n: int = 2000) -> NDArray[np.float64]:
 def margins(loop: control.StateSpace | control.FrequencyResponseData) -> tuple[float, float, float]:
     """``(gm_db, pm_deg, crossover_hz)`` of a discrete loop with python-control.
 
-    ``stability_margins(frd(loop, frequency_grid(dt)), returnall=True)``: the upper gain
+    ``stability_margins(frd(loop, frequency_grid(dt)), returnall=True)`` (computed as
+    python-control does, by :func:`seadrive.controllers.margins.frd_margins`): the upper gain
     margin (smallest GM > 1), the smallest |PM| and the crossover where it occurs (see
     :class:`LoopMetrics`). The loop is evaluated from its state-space form: python-control's
     polynomial methods (and any evaluation of the ``num/den`` coefficients) are not accurate
     for a loop with four poles at ``z = 1`` sampled at 2 kHz.
     """
+    from ..margins import frd_margins
+
     if not isinstance(loop, control.FrequencyResponseData):
         loop = control.frd(loop, frequency_grid(loop.dt))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        gm, pm, _sm, _w180, wc, _ws = control.stability_margins(loop, returnall=True)
+        gm, pm, _w180, wc = frd_margins(np.asarray(loop.frdata).reshape(-1), np.asarray(loop.omega, float))
     gm = np.asarray(gm, float)
     up = gm[gm > 1.0]
     gm_db = float(20 * np.log10(up.min())) if up.size else math.inf
@@ -292,6 +314,61 @@ def _ss_response(sys: control.StateSpace, z: NDArray[np.complex128]) -> NDArray[
     zi = np.asarray(z, complex)[:, None, None] * np.eye(n)[None] - a[None]
     x = np.linalg.solve(zi, np.broadcast_to(b.astype(complex), (len(z), n, 1)))
     return (c @ x).reshape(-1) + d
+
+
+def solve_response(sys: control.StateSpace, z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """SISO ``C (zI - A)^-1 B + D`` at many ``z`` by a linear solve at each ``z``: python-control's
+    ``sys(z)`` (its evaluation without slycot: ``solve(z I - A, B)`` point by point), the solves
+    batched in numpy (the same LAPACK ``gesv`` per point, equal to rounding; measured equal
+    bit for bit on the drive models)."""
+    a = np.asarray(sys.A, float)
+    n = a.shape[0]
+    zz = np.asarray(z, complex).reshape(-1)
+    if n <= 1:  # python-control's own closed forms for 0 and 1 state
+        return np.asarray(sys(zz), complex).reshape(-1)
+    b = np.asarray(sys.B, float).astype(complex)
+    c = np.asarray(sys.C, float)
+    d = np.asarray(sys.D, float).reshape(-1)[0]
+    out = np.empty(zz.size, complex)
+    eye = np.eye(n)
+    for i in range(0, zz.size, 4096):  # chunks: bounded memory
+        zc = zz[i : i + 4096]
+        try:
+            x = np.linalg.solve(zc[:, None, None] * eye - a, np.broadcast_to(b, (zc.size, n, 1)))
+        except np.linalg.LinAlgError:  # z at a pole: python-control's own handling of that point
+            out[i : i + 4096] = np.asarray(sys(zc), complex).reshape(-1)
+            continue
+        out[i : i + 4096] = (c @ x).reshape(-1) + d
+    return out
+
+
+def step_output(sys: control.StateSpace, n: int) -> NDArray[np.float64]:
+    """Unit-step response ``y_0 .. y_(n-1)`` of a SISO discrete system from rest.
+
+    The recurrence of python-control's ``step_response`` (scipy's ``dlsim``:
+    ``x_(k+1) = A x_k + B``, ``y_k = C x_k + D``) with the same matrix-vector products, so the
+    same numbers (measured equal bit for bit on the drive's closed loops), without the
+    per-sample interpolation and bookkeeping that make ``dlsim`` three times slower.
+
+    Parameters
+    ----------
+    sys
+        Discrete SISO state space.
+    n
+        Number of samples (the response at ``t = k dt``, ``k < n``).
+    """
+    a = np.asarray(sys.A, float)
+    b = np.asarray(sys.B, float)[:, 0]
+    c = np.asarray(sys.C, float)
+    d = np.asarray(sys.D, float).reshape(-1)[0]
+    if not sys.isdtime(strict=True) or c.shape[0] != 1 or np.asarray(sys.B).shape[1] != 1:
+        raise ValueError("step_output: expected a discrete SISO system")
+    x = np.zeros((max(int(n), 1), a.shape[0]))
+    xi = x[0]
+    for k in range(int(n) - 1):
+        xi = a @ xi + b
+        x[k + 1] = xi
+    return (x @ c[0] + d)[: int(n)]
 
 
 def loop_response(g: AxisGains, pm: control.StateSpace, w: NDArray[np.float64]) -> NDArray[np.complex128]:

@@ -9,11 +9,10 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
-import control
 import numpy as np
 
 from ...units import ARCSEC
-from .loops import frequency_grid
+from .loops import frequency_grid, step_output
 
 
 # --------------------------------------------------------------------------------------
@@ -131,8 +130,8 @@ def plot_steps(cd: Any):
             ref, dist = cd.closed_loops(ad.axis, i)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                yr = control.step_response(ref, T=t).outputs.reshape(-1)
-                yd = control.step_response(dist, T=t).outputs.reshape(-1) * 50.0 / ARCSEC
+                yr = step_output(ref, t.size)  # = control.step_response(ref, T=t).outputs
+                yd = step_output(dist, t.size) * 50.0 / ARCSEC
             lab = f"EL {np.degrees(ad.el[i]):g}°" if i in (0, len(ad.el) - 1) else None
             col = plt.get_cmap("viridis")(i / max(1, len(ad.el) - 1))
             axs[0, j].plot(t, yr, color=col, lw=0.8, label=lab)

@@ -89,6 +89,8 @@ from .loops import (
     loop_response,
     loop_ss,
     loop_tf,
+    solve_response,
+    step_output,
 )
 
 __all__ = [
@@ -671,8 +673,8 @@ def _step_info(g: AxisGains, design: Design, el: float) -> dict[str, float]:
     t = np.arange(n) * dt
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        yr = control.step_response(ref, T=t).outputs.reshape(-1)
-        yd = control.step_response(dist, T=t).outputs.reshape(-1)
+        yr = step_output(ref, n)  # = control.step_response(ref, T=t).outputs, faster
+        yd = step_output(dist, n)
         ri = control.step_info(yr, T=t, yfinal=1.0)
     peak = float(np.max(np.abs(yd)))
     tail = np.where(np.abs(yd) > 0.02 * peak)[0]
@@ -759,8 +761,8 @@ def closed_loop_response(
     w = 2 * np.pi * np.asarray(freqs_hz, float)
     z = np.exp(1j * w * g.dt)
     b = _k_fr(g, z)
-    pz = np.asarray(pm(z), complex).reshape(-1)
-    gdz = np.asarray(gd(z), complex).reshape(-1)
+    pz = solve_response(pm, z)  # = pm(z), batched
+    gdz = solve_response(gd, z)
     m = g.delay_samples
     gz = pz * z**m  # torque -> true angle
     lz = b["K"] * pz
