@@ -307,11 +307,52 @@ def inertia_cases(design: Design) -> list[tuple[str, str, bool]]:
     return cases
 
 
-def job_compare_inertia(design: Design, folder: Path, *, quiet: bool = False, el_deg: tuple[float, ...] | None = None) -> dict:
+_INERTIA_SIMS: list[Simulator] = []
+
+
+def _inertia_point(i: int, az: float, e: float) -> dict:
+    """One run of the comparison: case ``i``'s simulator (:data:`_INERTIA_SIMS`) at elevation ``e``.
+    A controller stepped from Python runs in a fork of its never-run simulator (as a grid
+    point: every run starts from the same controller state, whatever ran before)."""
+    sim = _INERTIA_SIMS[i]
+    tgt, tl = grid_point_target(sim.design, az, e)
+    r = sim.run(tgt, label=tl) if sim.symbolic or not hasattr(os, "fork") else _in_fork(sim.run, tgt, label=tl)
+    st = r.errors.stats
+    return {"el_deg": e, "los_rms_arcsec": st["los"].rms, "los_max_arcsec": st["los"].max,
+            "azimuth_rms_arcsec": st["azimuth"].rms, "azimuth_max_arcsec": st["azimuth"].max,
+            "elevation_rms_arcsec": st["elevation"].rms, "elevation_max_arcsec": st["elevation"].max,
+            "torque_peak_nm": r.torque_peak(), "saturated_fraction": r.saturated_fraction()}
+
+
+def _inertia_runs(sims: list[Simulator], az: float, els: list[float], workers: int) -> dict[tuple[int, float], dict]:
+    """Every ``(case, elevation)`` run of the comparison, in ``workers`` processes forked from this
+    one (they inherit the built simulators: no synthesis or compilation again; they die with
+    this process), the longest (Python-stepped) cases first; in this process without ``fork``."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..analysis.workers import die_with_parent
+
+    tasks = sorted(((i, e) for i in range(len(sims)) for e in els), key=lambda t: sims[t[0]].symbolic)
+    _INERTIA_SIMS[:] = sims
+    try:
+        if workers <= 1 or len(tasks) <= 1 or "fork" not in mp.get_all_start_methods():
+            return {t: _inertia_point(t[0], az, t[1]) for t in tasks}
+        with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("fork"),
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
+            futs = {t: ex.submit(_inertia_point, t[0], az, t[1]) for t in tasks}
+            return {t: f.result() for t, f in futs.items()}
+    finally:
+        _INERTIA_SIMS.clear()
+
+
+def job_compare_inertia(design: Design, folder: Path, *, quiet: bool = False, el_deg: tuple[float, ...] | None = None,
+                        workers: int | None = None) -> dict:
     """Constant versus variable inertia: one table (``compare_inertia.json``) and one figure.
 
     Same sea, seed and target azimuth for every case, at the elevations ``el_deg`` (default:
-    0, 30, 60, 75 and the single-run target's).
+    0, 30, 60, 75 and the single-run target's). The runs go to ``workers`` processes (default
+    ``[simulation] workers``, else one per core); the numbers do not depend on how many.
     """
     import matplotlib.pyplot as plt
 
@@ -322,20 +363,11 @@ def job_compare_inertia(design: Design, folder: Path, *, quiet: bool = False, el
     if el_deg is None:
         el_deg = tuple(sorted({0.0, 30.0, 60.0, 75.0, float(sim_cfg.target_el_deg)}))
     az = float(sim_cfg.target_az_deg)
-    rows = []
-    for label, ctrl, var in inertia_cases(design):
-        d = design
-        sim = Simulator(d, ctrl, variable_inertia=var)
-        per_el = []
-        for e in el_deg:
-            tgt, tl = grid_point_target(d, az, e)
-            r = sim.run(tgt, label=tl)
-            st = r.errors.stats
-            per_el.append({"el_deg": e, "los_rms_arcsec": st["los"].rms, "los_max_arcsec": st["los"].max,
-                           "azimuth_rms_arcsec": st["azimuth"].rms, "azimuth_max_arcsec": st["azimuth"].max,
-                           "elevation_rms_arcsec": st["elevation"].rms, "elevation_max_arcsec": st["elevation"].max,
-                           "torque_peak_nm": r.torque_peak(), "saturated_fraction": r.saturated_fraction()})
-        rows.append({"case": label, "controller": ctrl, "variable_inertia_plant": var, "results": per_el})
+    cases = inertia_cases(design)
+    sims = [Simulator(design, ctrl, variable_inertia=var) for _, ctrl, var in cases]
+    found = _inertia_runs(sims, az, list(el_deg), workers or sim_cfg.workers or os.cpu_count() or 1)
+    rows = [{"case": label, "controller": ctrl, "variable_inertia_plant": var,
+             "results": [found[(i, e)] for e in el_deg]} for i, (label, ctrl, var) in enumerate(cases)]
     doc = {"target_az_deg": az, "el_deg": list(el_deg), "settle_s": sim_cfg.settle_s,
            "duration_s": sim_cfg.duration_s, "cases": rows,
            "inertia_kg_m2": {"el0": design.mount.azimuth.inertia_el0, "el90": design.mount.azimuth.j90}}
