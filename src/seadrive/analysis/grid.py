@@ -178,6 +178,7 @@ def run_grid(design: Design, folder: Path, *, controller=None, variable_inertia:
         force = claimed_with_force(folder)
     points = _PointStore(pdir, key)
     todo = points.load(az_list, el_list, force=force)
+    _prepare_models(design, sim0, [e for _, e in todo])
     workers = max(1, min(workers or design.simulation.workers or os.cpu_count() or 1, len(todo)))  # no idle processes
     t0 = time.perf_counter()
     if not quiet and points.done:
@@ -189,6 +190,26 @@ def run_grid(design: Design, folder: Path, *, controller=None, variable_inertia:
         keep["sim"] = sim0
     return _grid_document(design, sim0, points.done, az_list, el_list, wall_s=time.perf_counter() - t0,
                           workers=workers)
+
+
+#: elevation (deg) the deck's tilt adds or takes from a grid point's, for the models derived
+#: before the points are forked (an elevation outside is derived in the point, as before)
+_TILT_MARGIN_DEG = 15.0
+
+
+def _prepare_models(design: Design, sim0: Simulator, els_deg: list[float]) -> None:
+    """A controller that derives its models per elevation (the MPC: ``prepare_elevations``)
+    derives those of every point's elevations (within the deck's tilt) once, here, before the
+    points are forked: each point inherits them instead of deriving them again."""
+    prep = getattr(sim0.controller, "prepare_elevations", None)
+    if prep is None or not els_deg or sim0.symbolic:
+        return
+    import math
+
+    ship = design.ship
+    tilt = sum(abs(getattr(getattr(ship, a, None), "amplitude_deg", 0.0) or 0.0) for a in ("roll", "pitch"))
+    margin = min(tilt + 1.0, _TILT_MARGIN_DEG) if tilt > 0 else _TILT_MARGIN_DEG
+    prep(math.radians(min(els_deg) - margin), math.radians(max(els_deg) + margin))
 
 
 class _PointStore:

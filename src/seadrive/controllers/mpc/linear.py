@@ -222,6 +222,19 @@ class LinearMPC(_ModelCache, Controller):
         # run after reset() is bit for bit the run of a new controller
         self.qp.setup_osqp()
 
+    def prepare_elevations(self, el_lo: float, el_hi: float) -> int:
+        """Derive now the azimuth models of every elevation bucket in ``[el_lo, el_hi]`` (rad)
+        and their condensed QP data (both cached per bucket, pure functions of the model):
+        processes forked afterwards (the grid's points) inherit them instead of each deriving
+        the same ones again. The controller's state is not touched. Returns the buckets."""
+        cond = getattr(self.qp, "condensed", None)
+        keys = range(self._key(el_lo), self._key(el_hi) + 1)
+        for key in keys:
+            ad = self._axis(0, key)
+            if cond is not None:
+                cond(0, ad)
+        return len(keys)
+
     # ------------------------------------------------------------ one solve
     def plan(self, w: NDArray, xhat: NDArray, dhat: NDArray, u_prev: NDArray | None = None) -> Plan:
         """Solve for the state estimate ``xhat`` (``(n_total,)``, SI, absolute, axes
