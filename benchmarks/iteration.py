@@ -12,8 +12,7 @@ controller, no stored result, as on a clean clone after ``make``):
 * ``report_gain_changed_s``: a design that differs only by one controller gain
   (``[controller.cascade.elevation] position_bandwidth_hz`` 3.75 -> 3.5, the same name):
   only the jobs that read ``[controller]`` are computed, the others reused;
-* ``mpc_grid_s``: ``seadrive simulate designs/tushev2015_mpc.toml --grid`` (160 points;
-  not in ``--quick``).
+(The MPC grid's figure is ``benchmarks/mpc_grid.py``.)
 
 Beside each wall time, ``details`` gives the CPU time of the command and its children (user +
 system) and every job's wall time from the report. The machine's load average is recorded by
@@ -119,19 +118,12 @@ def run(quick: bool = False) -> list[dict]:
         sec, key, old, new = GAIN_KEY
         out.append(_report_entry("report_gain_changed_s", f"the report with one gain changed ([{sec}] {key} "
                                  f"{old:g} -> {new:g}), wall", wall, cpu, tmp / "r3" / "report.html", 45.0))
-        if not quick:
-            wall, cpu = timed(["simulate", "designs/tushev2015_mpc.toml", "--grid", "--out", str(tmp / "g"), "-q"],
-                              cache)
-            doc = json.loads((tmp / "g" / "simulate_grid.json").read_text())
-            out.append(entry("mpc_grid_s", "seadrive simulate tushev2015_mpc --grid (160 points), wall", wall, "s",
-                             target=("<=", 120.0), details={"cpu_s": cpu, "workers": doc.get("workers"),
-                                                            "points_wall_s": doc.get("wall_s")}))
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="the report figures only (no MPC grid)")
+    ap.add_argument("--quick", action="store_true", help="the same (the figures have no smaller form)")
     ap.add_argument("--json", action="store_true", help="print the entries as JSON")
     args = ap.parse_args()
     for e in run(quick=args.quick):
