@@ -62,6 +62,9 @@ def render(doc: dict) -> str:
         cpu = (e.get("details") or {}).get("cpu_median_us")
         if cpu is not None and e["unit"] == "us":
             val += f" (CPU {fmt(cpu, 'us')})"
+        cpu_s = (e.get("details") or {}).get("cpu_s")  # a command's CPU time, its children included
+        if cpu_s is not None and e["unit"] == "s" and e["value"] is not None:
+            val += f" (CPU {fmt(cpu_s, 's')})"
         lines.append(f"| {e['benchmark']} | {_cell(e['label'])} | {_cell(val)} | {tgt} | {verdict} |")
     lines += ["", "Ratios on equal work (the first-named side's time over the second's; peers over seadrive):", "",
               "| ratio | value | target | equal work | what differs |", "| --- | --- | --- | --- | --- |"]
