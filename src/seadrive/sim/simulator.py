@@ -48,6 +48,17 @@ def _code_digest(modules: list[str]) -> str:
     return h.hexdigest()
 
 
+def _same_cascade(design: Design, name: str) -> str:
+    """``"cascade"`` for ``"cascade_scheduled"`` / ``"cascade_constant"`` when that is the design's
+    own ``[controller.cascade] schedule``: the same synthesis (``design_cascade`` of the same
+    schedule) makes the same controller, synthesised and cached once under one name."""
+    if name not in ("cascade_scheduled", "cascade_constant"):
+        return name
+    ctl = design.controller
+    sched = ctl.cascade.schedule if ctl is not None and ctl.cascade is not None else None
+    return "cascade" if sched == name.removeprefix("cascade_") else name
+
+
 def cached_controller(design: Design, name: str):
     """:func:`seadrive.controllers.registry.make_controller`, the synthesised
     :class:`~seadrive.controllers.base.SymbolicController` kept in the per-user code cache
@@ -69,6 +80,7 @@ def cached_controller(design: Design, name: str):
     from ..controllers.base import SymbolicController
     from ..controllers.registry import make_controller
 
+    name = _same_cascade(design, name)
     cache = code_cache()
     material = repr((design, name))
     data = cache.load("controller", material)  # verified against its digest: bytes this user's seadrive wrote
