@@ -231,7 +231,8 @@ class SimResult:
             axt = axes[1]
             st = self.errors.stats["total_los"]
             axt.plot(self.t, s["total_los"] / ARCSEC, color="0.4", lw=0.8,
-                     label=f"total_los (on the sky: the INS error the reference inherits, less what the camera removed): "
+                     label=f"total_los (on the sky: the INS error the reference inherits"
+                           f"{', less what the camera removed' if self.tracker is not None else ''}): "
                            f"RMS {st.rms:.3g}, max {st.max:.3g}")
             axt.set_ylim(0, 1.1 * max(st.max, 1e-3))
             axt.set_ylabel("total LOS (arcsec)")
