@@ -43,6 +43,13 @@ class JobSpec:
         ``applies(design)``: why it does not apply to a design, ``None`` when it does.
     kwargs
         Keywords passed to ``func``.
+    after
+        Jobs that must have finished before this one starts when the report runs jobs side by
+        side (it reads their files, or they make a cached controller it would otherwise
+        synthesise again).
+    pool
+        True when the job runs its own worker processes (``[simulation] workers``): the report
+        then runs it with no other job beside it.
     """
 
     key: str
@@ -51,6 +58,8 @@ class JobSpec:
     files: tuple[str, ...]
     applies: Callable[[Design], str | None] | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
+    after: tuple[str, ...] = ()
+    pool: bool = False
 
 
 def _needs(*sections: str) -> Callable[[Design], str | None]:
@@ -76,8 +85,13 @@ def _reference_applies(d: Design) -> str | None:
     return None
 
 def _spec(key: str, func: Callable[..., dict[str, Any]], files: Sequence[str],
-          applies: Callable[[Design], str | None] | None, **kwargs: Any) -> JobSpec:
-    return JobSpec(key, key.split(":")[0], func, tuple(files), applies, kwargs)
+          applies: Callable[[Design], str | None] | None, *, after: Sequence[str] = (), pool: bool = False,
+          **kwargs: Any) -> JobSpec:
+    return JobSpec(key, key.split(":")[0], func, tuple(files), applies, kwargs, tuple(after), pool)
+
+
+#: the cascade that ``simulate`` synthesises into the per-user controller cache (the others read it back)
+_CASCADE = ("simulate",)
 
 
 #: every job the report and compare may run, in no particular order (the sections give the order)
@@ -88,16 +102,22 @@ JOBS: dict[str, JobSpec] = {
         _spec("reference", job_reference, REFERENCE_GRID_FILES, _reference_applies),
         _spec("models", job_models, MODELS_FILES, _needs("drive", "study")),
         _spec("design", job_design, DESIGN_FILES, _needs("drive", "controller.cascade")),
-        _spec("simulate", job_simulate, SINGLE_FILES, _needs("drive"), limits=True),  # the limiting terms, always
-        _spec("simulate:grid", job_simulate, GRID_FILES, _needs("drive", "study"), grid=True),
+        # the limiting terms, always (a run per term, in worker processes)
+        _spec("simulate", job_simulate, SINGLE_FILES, _needs("drive"), pool=True, limits=True),
+        _spec("simulate:grid", job_simulate, GRID_FILES, _needs("drive", "study"), after=_CASCADE, pool=True,
+              grid=True),
         _spec("simulate:compare_inertia", _job_compare_inertia, COMPARE_FILES,
-              _needs("drive", "study", "controller.cascade")),
-        _spec("simulate:compare", job_simulate, SINGLE_FILES, _needs("drive"), limits=False),
-        _spec("mpc_timing", job_mpc_timing, MPC_TIMING_FILES, _mpc_applies),
+              _needs("drive", "study", "controller.cascade"), after=_CASCADE, pool=True),
+        _spec("simulate:compare", job_simulate, SINGLE_FILES, _needs("drive"), after=_CASCADE, limits=False),
+        _spec("mpc_timing", job_mpc_timing, MPC_TIMING_FILES, _mpc_applies, after=_CASCADE, pool=True),
         # tuning is minutes of work: the report runs it when the design asks for it with a [tune] section
-        _spec("tune", job_tune, tune_files("cascade"), _needs("drive", "tune", "controller.cascade"), controller="cascade"),
-        _spec("tune:lqg", job_tune, tune_files("lqg"), _needs("drive", "tune"), controller="lqg"),
-        _spec("controllers", job_controllers, CONTROLLERS_FILES, _needs("drive", "study", "tune")),
+        _spec("tune", job_tune, tune_files("cascade"), _needs("drive", "tune", "controller.cascade"),
+              after=_CASCADE, pool=True, controller="cascade"),
+        _spec("tune:lqg", job_tune, tune_files("lqg"), _needs("drive", "tune"), after=_CASCADE, pool=True,
+              controller="lqg"),
+        # it reads tune.json and tune_lqg.json from the folder
+        _spec("controllers", job_controllers, CONTROLLERS_FILES, _needs("drive", "study", "tune"),
+              after=("tune", "tune:lqg"), pool=True),
     )
 }
 
