@@ -45,7 +45,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     only = parse_only(args.only, report_jobs())
     if args.workers is not None and args.workers < 0:
-        raise DesignError(f"--workers {args.workers}: expected a number of processes >= 0 (0: one per CPU core)")
+        raise DesignError(f"--workers {args.workers}: expected a number of processes >= 0 (0: the default, [simulation] workers or one per CPU core)")
     design = load_design(args.design)
     todo, _ = planned_jobs(design, only)
     # sizes refused up front; a job whose inputs it refuses is listed in the report (and --dry-run refuses it)
