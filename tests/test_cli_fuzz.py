@@ -572,7 +572,7 @@ def test_missing_file_and_bad_out_folder(tmp_path):
 
 
 # ------------------------------------------------------------------------- help and progress
-_UNIT_HINT = re.compile(r"\((?:[^)]*\b(?:s|deg|rad|Hz|N·m|N\*m|arcsec|m|kg|%|dB|samples|bits)\b[^)]*)\)|_(?:s|deg|hz|nm|arcsec|m)\b")
+_UNIT_HINT = re.compile(r"\((?:[^)]*\b(?:s|deg|rad|Hz|N·m|N\*m|arcsec|m|kg|%|dB|samples|bits|processes)\b[^)]*)\)|_(?:s|deg|hz|nm|arcsec|m)\b")
 
 
 def test_every_option_is_explained_with_units():

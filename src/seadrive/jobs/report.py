@@ -61,7 +61,7 @@ def _report_args(p: argparse.ArgumentParser) -> None:
                    help="run only these commands, comma-separated, from: " + ", ".join(report_jobs())
                    + " (default: every one the design supports)")
     p.add_argument("--workers", type=int, metavar="N", default=None,
-                   help="the most processes busy at a time: jobs that do not depend on each other run side "
+                   help="the most jobs busy at a time (processes): jobs that do not depend on each other run side "
                         "by side (default: [simulation] workers, else one per CPU core; 1: one job after the other)")
 
 
