@@ -179,15 +179,18 @@ def _default_controller(design: Design, controller: str | None) -> str:
 
 
 def _tune_need(design: Design, job: str) -> Need:
-    """Tuning (``tune``, ``tune:lqg``) and the controller comparison that simulates its results
-    (``controllers``): scaled from the measured 70 s of ``seadrive tune`` on tushev2015 (3 starts
-    of at most 300 evaluations) on an unloaded core."""
+    """Tuning (``tune``, ``tune:lqg``): scaled from the measured 70 s of ``seadrive tune`` on
+    tushev2015 (3 starts of at most 300 evaluations) on an unloaded core. The controller comparison
+    (``controllers``): up to five controllers, each run at the tuning's (at most two) worst points
+    for the study's duration."""
+    if job == "controllers":
+        st = design.study
+        return _sim_need(design, job, st.duration_s if st is not None else design.simulation.duration_s, "cascade",
+                         runs=10.0, key="[study] duration_s")
     tu = design.tune
     starts, evals = (tu.starts, tu.max_evaluations) if tu is not None else (3, 300)
-    secs = 70.0 * (starts / 3.0) * (evals / 300.0)
-    if job == "controllers":  # three simulations of the design's run and the margins on the set
-        return _sim_need(design, job, design.simulation.duration_s, "cascade", runs=3.0)
-    return Need(job, 3e8, secs, f"{starts} starts of at most {evals} cost evaluations ([tune] starts, max_evaluations)",
+    return Need(job, 3e8, 70.0 * (starts / 3.0) * (evals / 300.0),
+                f"{starts} starts of at most {evals} cost evaluations ([tune] starts, max_evaluations)",
                 "[tune] starts and max_evaluations")
 
 
