@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config.errors import DesignError
+from ..controllers.base import Measurement
 from .codegen import _ptr, compile_rollout
 from .loop import Backend, LoopSpec, period_function, plant_hold_function, plant_period_function
 
@@ -251,8 +252,6 @@ def _quantised(angles: NDArray[np.float64], q) -> NDArray[np.float64]:
 def _measurement(y_ext: NDArray[np.float64], k: int, t: float, angle: NDArray[np.float64]):
     """The controller's :class:`~seadrive.controllers.base.Measurement` at sample ``k``: the
     encoder ``angle`` it sees, the gyro and the reference from row ``k`` of ``y_ext``."""
-    from ..controllers.base import Measurement
-
     ye = y_ext[k]
     return Measurement(t=t, angle=angle, gyro=ye[0:3], ref_angle=ye[3:5], ref_rate=ye[5:7], ref_accel=ye[7:9])
 
