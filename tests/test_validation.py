@@ -590,3 +590,20 @@ def test_bad_tracking_camera_is_one_line_naming_the_key(tmp_path, body, ok, need
     from seadrive.config.loader import load_design
 
     assert load_design(derived(tmp_path, "camok", ok, TRACKER)).tracker is not None
+
+
+def test_a_fine_azimuth_grid_is_named_as_what_to_change():
+    """The study's memory is its samples times its azimuths: where the azimuths' share dominates,
+    the estimate names the az_deg grid's step (not only duration_s); where it does not, duration_s."""
+    import dataclasses
+
+    from seadrive.config.loader import load_design
+    from seadrive.config.schema import Range
+    from seadrive.jobs.preflight import job_needs
+
+    d = load_design("designs/tushev2015.toml")
+    fine = dataclasses.replace(d, study=dataclasses.replace(d.study, az_deg=Range(0.0, 90.0, 1e-4)))
+    [need] = job_needs(fine, "reference")
+    assert "az_deg" in need.key and "step" in need.key
+    [need] = job_needs(d, "reference")
+    assert need.key == "[study] duration_s (or a larger dt_s)"

@@ -129,7 +129,10 @@ def _study_need(design: Design, job: str) -> Need:
     secs = n_t * p * STUDY_SECONDS_PER_POINT_SAMPLE * (20.0 if job == "reference" else 1.0)
     if b_t >= b_p:
         what = f"{_n(n_t)} samples x {_n(n_az)} azimuths: [study] duration_s = {st.duration_s:g} s at dt_s = {st.dt_s:g} s"
-        key = "[study] duration_s (or a larger dt_s)"
+        if STUDY_BYTES_PER_AZ_SAMPLE * n_az > per_sample:  # the azimuths' share of each sample dominates
+            key = "[study] az_deg grid (a larger step), or duration_s"
+        else:
+            key = "[study] duration_s (or a larger dt_s)"
     else:
         what = f"{_n(p)} grid points: [study] az_deg x el_deg = {_n(n_az)} x {_n(n_el)}"
         key = "[study] az_deg / el_deg grid (a larger step)"
