@@ -16,14 +16,12 @@ runs it free for comparison.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 from numpy.typing import NDArray
 
 from ..base import Measurement
 from .cgen import FIELDS, REPLAY_PARSE_ROW_C
-from .replay import COLUMNS
+from .replay import COLUMNS, csv_text, read_csv
 
 __all__ = ["record_states", "mpc_replay_csv", "read_mpc_replay", "mpc_replay_c"]
 
@@ -81,13 +79,7 @@ def mpc_replay_csv(t, Y, U, S, *, tolerance_nm: float, header: list[str]) -> str
     """
     nz = S.shape[1] - 2
     cols = (*COLUMNS, *(f"z_{i}" for i in range(nz)), "f_prev_az_nm", "f_prev_el_nm")
-    buf = io.StringIO()
-    for line in header:
-        buf.write(f"# {line}\n")
-    buf.write(f"# tolerance_nm = {float(tolerance_nm)!r}\n")
-    buf.write(",".join(cols) + "\n")
-    np.savetxt(buf, np.column_stack([t, Y, U, S]), fmt="%.17g", delimiter=",")
-    return buf.getvalue()
+    return csv_text(cols, np.column_stack([t, Y, U, S]), tolerance_nm=tolerance_nm, header=header)
 
 
 def read_mpc_replay(path) -> tuple[float, NDArray, NDArray, NDArray, NDArray]:
@@ -104,19 +96,9 @@ def read_mpc_replay(path) -> tuple[float, NDArray, NDArray, NDArray, NDArray]:
     ValueError
         No ``tolerance_nm`` line, or not the MPC record's leading columns.
     """
-    tol, names, rows = None, None, []
-    with open(path) as fh:
-        for line in fh:
-            if line.startswith("#"):
-                if "tolerance_nm =" in line:
-                    tol = float(line.split("tolerance_nm =", 1)[1])
-            elif names is None:
-                names = tuple(line.strip().split(","))
-            else:
-                rows.append(line)
+    tol, names, data = read_csv(path)
     if tol is None or names is None or names[: len(COLUMNS)] != COLUMNS or names[-1] != "f_prev_el_nm":
         raise ValueError(f"{path}: expected a 'tolerance_nm =' line and the MPC record's columns")
-    data = np.loadtxt(rows, delimiter=",", ndmin=2)
     k = len(COLUMNS)
     return tol, data[:, 0], data[:, 1 : k - 2], data[:, k - 2 : k], data[:, k:]
 

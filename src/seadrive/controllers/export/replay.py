@@ -107,13 +107,54 @@ def replay_csv(t: NDArray[np.float64], Y: NDArray[np.float64], U: NDArray[np.flo
     """
     if Y.shape[0] != t.size or U.shape != (t.size, 2) or Y.shape[1] != len(FIELDS):
         raise ValueError(f"replay: expected t (n,), Y (n, {len(FIELDS)}), U (n, 2); got {t.shape}, {Y.shape}, {U.shape}")
+    return csv_text(COLUMNS, np.column_stack([t, Y, U]), tolerance_nm=tolerance_nm, header=header)
+
+
+def csv_text(columns, data: NDArray[np.float64], *, tolerance_nm: float, header: list[str]) -> str:
+    """The text of a replay record: ``#`` lines (``header``, then ``tolerance_nm = ...``), the
+    ``columns`` names, one row of ``data`` per sample, every number as ``%.17g``.
+
+    Parameters
+    ----------
+    columns
+        The column names.
+    data
+        The rows ``(n, len(columns))``.
+    tolerance_nm
+        The replay's tolerance (N m), written into the header.
+    header
+        Comment lines (without ``#``).
+    """
     buf = io.StringIO()
     for line in header:
         buf.write(f"# {line}\n")
     buf.write(f"# tolerance_nm = {float(tolerance_nm)!r}\n")
-    buf.write(",".join(COLUMNS) + "\n")
-    np.savetxt(buf, np.column_stack([t, Y, U]), fmt="%.17g", delimiter=",")
+    buf.write(",".join(columns) + "\n")
+    np.savetxt(buf, data, fmt="%.17g", delimiter=",")
     return buf.getvalue()
+
+
+def read_csv(path: str | Path) -> tuple[float | None, tuple[str, ...] | None, NDArray[np.float64] | None]:
+    """``(tolerance_nm, column names, rows)`` of a replay record (:func:`csv_text`); ``None``
+    for what the file lacks.
+
+    Parameters
+    ----------
+    path
+        The file.
+    """
+    tol, names, data = None, None, None
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("#"):
+                if "tolerance_nm =" in line:
+                    tol = float(line.split("tolerance_nm =", 1)[1])
+                continue
+            names = tuple(line.strip().split(","))
+            break
+        if names is not None:
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    return tol, names, data
 
 
 def read_replay(path: str | Path) -> tuple[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -129,17 +170,7 @@ def read_replay(path: str | Path) -> tuple[float, NDArray[np.float64], NDArray[n
     ValueError
         The file has no ``tolerance_nm`` line or not the expected columns.
     """
-    tol = None
-    names = None
-    with open(path) as fh:
-        for line in fh:
-            if line.startswith("#"):
-                if "tolerance_nm =" in line:
-                    tol = float(line.split("tolerance_nm =", 1)[1])
-                continue
-            names = tuple(line.strip().split(","))
-            break
-        data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    tol, names, data = read_csv(path)
     if tol is None or names != COLUMNS:
         raise ValueError(f"{path}: expected a 'tolerance_nm =' header line and the columns {','.join(COLUMNS)}")
     return tol, data[:, 0], data[:, 1:-2], data[:, -2:]
