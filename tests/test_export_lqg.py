@@ -68,18 +68,12 @@ def _replay(folder, csv="replay.csv"):
 
 def _default_record(design, ctl):
     """The design's default run with the LQG (seadrive simulate's single run, 60 s): the
-    controller's inputs and torques at every drive sample, formed as ``seadrive export`` does."""
-    from seadrive.controllers.export import replay
-    from seadrive.sim.simulator import Simulator
-    from seadrive.world.targets import _single_target
+    controller's inputs and torques at every drive sample, formed by ``seadrive export``'s own
+    recording."""
+    from seadrive.jobs.export import _record
 
-    sim = Simulator(design, ctl)
-    target, label = _single_target(design)
-    sc = sim.scenario(target, label=label)
-    res = sim.run(scenario=sc)
-    Y = replay.controller_inputs(np.column_stack([res.az, res.el]), sim.spec.encoder_step, sim.spec.delay_samples,
-                                 sc.y_ext)
-    return res.t, Y, np.ascontiguousarray(res.torque_cmd.T)
+    res, Y, U, _note = _record(design, ctl, None)
+    return res.t, Y, U
 
 
 def test_replay_of_the_default_run_and_can_fail(exported, built, tushev):
