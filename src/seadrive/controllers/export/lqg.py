@@ -101,12 +101,7 @@ def state_names(ctl) -> list[str]:
         for lab, dim, doc in estimator_states(ctl, k):
             names.append(f"{tag}_xp_{lab}_{_unit(dim)[0]} (a-priori {doc})")
         names.append(f"{tag}_angle_error_integral_rad_s (integral z of the angle error, held in saturation)")
-    names += [f"gyro_prev_{c}_rad_s (previous gyro rate)" for c in "pqr"]
-    names += [f"gyro_accel_{c}_rad_s2 (filtered derivative of the gyro rate)" for c in "pqr"]
-    names += ["started_1 (0 before the first sample, then 1)"]
-    if len(names) != ctl.n_state:
-        raise RuntimeError(f"state layout: {len(names)} names for {ctl.n_state} states")
-    return names
+    return tables.with_shared_states(ctl, names)
 
 
 def c_meta(ctl) -> dict[str, Any]:

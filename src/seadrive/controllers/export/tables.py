@@ -82,9 +82,28 @@ def state_names(ctl) -> list[str]:
                   f"{i + 1} sample(s) ago)" for i in range(m + 2)]
         if ctl.lead[("az", "el").index(tag)]:
             names.append(f"{tag}_speed_lead_rad_s (speed lead state, DF-II transposed)")
-    names += [f"gyro_prev_{c}_rad_s (previous gyro rate)" for c in "pqr"]
-    names += [f"gyro_accel_{c}_rad_s2 (filtered derivative of the gyro rate)" for c in "pqr"]
-    names += ["started_1 (0 before the first sample, then 1)"]
+    return with_shared_states(ctl, names)
+
+
+def with_shared_states(ctl, names: list[str]) -> list[str]:
+    """``names`` (the axes' states) followed by the states every exported controller ends with
+    (the gyro filter's and the started flag), checked against ``ctl.n_state``.
+
+    Parameters
+    ----------
+    ctl
+        The controller (its ``n_state``).
+    names
+        The per-axis state names, in the state vector's order.
+
+    Raises
+    ------
+    RuntimeError
+        The names do not count ``ctl.n_state`` states.
+    """
+    names = [*names, *(f"gyro_prev_{c}_rad_s (previous gyro rate)" for c in "pqr"),
+             *(f"gyro_accel_{c}_rad_s2 (filtered derivative of the gyro rate)" for c in "pqr"),
+             "started_1 (0 before the first sample, then 1)"]
     if len(names) != ctl.n_state:
         raise RuntimeError(f"state layout: {len(names)} names for {ctl.n_state} states")
     return names
