@@ -16,26 +16,45 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import time
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from _common import ROOT, entry, median_time
 from seadrive.config.loader import load_design
-from seadrive.plant.nonlinear import EXO_NAMES, NonlinearPlant
-
-ROOT = Path(__file__).resolve().parents[1]
+from seadrive.plant.nonlinear import EXO_NAMES, NonlinearPlant, rk4
 
 
 def _median_time(fn, repeat: int) -> float:
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+    return median_time(fn, repeat)[0]
+
+
+def _setup(design: str):
+    """The plant (Stribeck friction), gravity only, constant torques, a moving state."""
+    p = NonlinearPlant(load_design(design), friction="stribeck")
+    w = np.zeros(len(EXO_NAMES))
+    w[EXO_NAMES.index("gz")] = 9.80665
+    u = np.array([100.0, 20.0])
+    x0 = p.x0(az=0.3, el=0.6, az_rate=0.01, el_rate=0.005)
+    return p, w, u, x0
+
+
+def _mapaccum(p, u, w, h: float, n: int) -> ca.Function:
+    """``n`` RK4 steps of ``h`` (the package's :func:`rk4`, ``u`` and ``w`` constant) as one mapaccum."""
+    x = ca.SX.sym("x", p.n_state)
+    step = ca.Function("rk4", [x], [rk4(p.f, h, 1)(x, u, w)])
+    return step.mapaccum(n)
+
+
+def _python_rk4(p, x0, u, w, h: float, n: int) -> None:
+    """The same ``n`` RK4 steps in a Python loop calling ``f_numpy``."""
+    xv = x0.copy()
+    for _ in range(n):
+        a = p.f_numpy(xv, u, w)
+        b = p.f_numpy(xv + h / 2 * a, u, w)
+        c = p.f_numpy(xv + h / 2 * b, u, w)
+        e = p.f_numpy(xv + h * c, u, w)
+        xv = xv + h / 6 * (a + 2 * b + 2 * c + e)
 
 
 def main() -> None:
@@ -43,12 +62,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--design", default=str(ROOT / "designs" / "tushev2015.toml"))
     args = ap.parse_args()
-    d = load_design(args.design)
-    p = NonlinearPlant(d, friction="stribeck")
-    w = np.zeros(len(EXO_NAMES))
-    w[EXO_NAMES.index("gz")] = 9.80665
-    u = np.array([100.0, 20.0])
-    x0 = p.x0(az=0.3, el=0.6, az_rate=0.01, el_rate=0.005)
+    p, w, u, x0 = _setup(args.design)
 
     t_one = _median_time(lambda: [p.f_numpy(x0, u, w) for _ in range(1000)], 5) / 1000
     X = np.tile(x0[:, None], (1, 10_000)) * (1 + 1e-3 * np.random.default_rng(0).standard_normal((p.n_state, 10_000)))
@@ -57,25 +71,9 @@ def main() -> None:
 
     h = 0.5e-3 / 4
     n_steps = 480_000
-    x = ca.SX.sym("x", p.n_state)
-    k1 = p.f(x, u, w)
-    k2 = p.f(x + h / 2 * k1, u, w)
-    k3 = p.f(x + h / 2 * k2, u, w)
-    k4 = p.f(x + h * k3, u, w)
-    step = ca.Function("rk4", [x], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
-    roll = step.mapaccum(n_steps)
+    roll = _mapaccum(p, u, w, h, n_steps)
     t_roll = _median_time(lambda: roll(x0), 3)
-
-    def py_loop(n: int) -> None:
-        xv = x0.copy()
-        for _ in range(n):
-            a = p.f_numpy(xv, u, w)
-            b = p.f_numpy(xv + h / 2 * a, u, w)
-            c = p.f_numpy(xv + h / 2 * b, u, w)
-            e = p.f_numpy(xv + h * c, u, w)
-            xv = xv + h / 6 * (a + 2 * b + 2 * c + e)
-
-    t_py = _median_time(lambda: py_loop(2000), 3) * n_steps / 2000
+    t_py = _median_time(lambda: _python_rk4(p, x0, u, w, h, 2000), 3) * n_steps / 2000
     res = {
         "n_state": p.n_state,
         "f_one_call_us": t_one * 1e6,
@@ -97,39 +95,13 @@ def main() -> None:
 def run(quick: bool = False) -> list[dict]:
     """Entries for ``benchmarks/run.py`` (``benchmarks/_common.py``); the RK4 comparison on the
     same 2 000 steps on both sides (nothing scaled)."""
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from _common import entry
-
-    d = load_design(ROOT / "designs" / "tushev2015.toml")
-    p = NonlinearPlant(d, friction="stribeck")
-    w = np.zeros(len(EXO_NAMES))
-    w[EXO_NAMES.index("gz")] = 9.80665
-    u = np.array([100.0, 20.0])
-    x0 = p.x0(az=0.3, el=0.6, az_rate=0.01, el_rate=0.005)
+    p, w, u, x0 = _setup(str(ROOT / "designs" / "tushev2015.toml"))
     t_one = _median_time(lambda: [p.f_numpy(x0, u, w) for _ in range(1000)], 5) / 1000
     h, n = 0.5e-3 / 4, 2000
-    x = ca.SX.sym("x", p.n_state)
-    k1 = p.f(x, u, w)
-    k2 = p.f(x + h / 2 * k1, u, w)
-    k3 = p.f(x + h / 2 * k2, u, w)
-    k4 = p.f(x + h * k3, u, w)
-    step = ca.Function("rk4", [x], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
-    roll = step.mapaccum(n)
+    roll = _mapaccum(p, u, w, h, n)
     roll(x0)
     t_roll = _median_time(lambda: roll(x0), 5)
-
-    def py_loop() -> None:
-        xv = x0.copy()
-        for _ in range(n):
-            a = p.f_numpy(xv, u, w)
-            b = p.f_numpy(xv + h / 2 * a, u, w)
-            c = p.f_numpy(xv + h / 2 * b, u, w)
-            e = p.f_numpy(xv + h * c, u, w)
-            xv = xv + h / 6 * (a + 2 * b + 2 * c + e)
-
-    t_py = _median_time(py_loop, 3)
+    t_py = _median_time(lambda: _python_rk4(p, x0, u, w, h, n), 3)
     return [
         entry("plant_f_one_call_us", f"NonlinearPlant f ({p.n_state} states), one call from Python", t_one * 1e6, "us"),
         entry("ratio_python_rk4_over_mapaccum", f"Python RK4 loop / CasADi mapaccum, the same {n} RK4 steps", t_py / t_roll, "x",
