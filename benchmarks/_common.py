@@ -27,6 +27,8 @@ An entry (one figure) is a dict:
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
 import os
 import statistics
@@ -126,3 +128,12 @@ def private_cache(name: str) -> Path:
         if st.st_uid != os.getuid() or st.st_mode & 0o022:
             raise RuntimeError(f"{q}: not a private folder of this user (owner {st.st_uid}, mode {oct(st.st_mode)})")
     return p
+
+
+def main_of(run: Callable[[bool], list[dict]], doc: str, quick_help: str) -> None:
+    """A benchmark's command line: ``--quick`` (``quick_help``), then one JSON entry a line."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help=quick_help)
+    args = ap.parse_args()
+    for e in run(args.quick):
+        print(json.dumps(e))

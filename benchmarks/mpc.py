@@ -31,9 +31,7 @@ targets. The plants read the angles without delay (``delay_s`` set to 0).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses as dc
-import json
 import math
 import sys
 import time
@@ -41,7 +39,7 @@ import time
 import numpy as np
 
 import seadrive as sd
-from _common import ROOT, entry, quiet_warnings
+from _common import ROOT, entry, main_of, quiet_warnings
 from seadrive.config.controllers import MpcSection
 from seadrive.controllers.mpc.common import Preview
 from seadrive.controllers.mpc.linear import make_mpc
@@ -461,11 +459,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer samples (a smoke run)")
-    args = ap.parse_args()
-    for e in run(args.quick):
-        print(json.dumps(e))
+    main_of(run, __doc__, "fewer samples (a smoke run)")
 
 
 if __name__ == "__main__":

@@ -12,12 +12,11 @@ takes minutes): the entry then has no value.
 
 from __future__ import annotations
 
-import argparse
 import json
 import tempfile
 from pathlib import Path
 
-from _common import entry
+from _common import entry, main_of
 from iteration import timed
 
 
@@ -36,11 +35,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="no run (the entry without a value)")
-    args = ap.parse_args()
-    for e in run(args.quick):
-        print(json.dumps(e))
+    main_of(run, __doc__, "no run (the entry without a value)")
 
 
 if __name__ == "__main__":

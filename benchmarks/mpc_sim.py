@@ -27,14 +27,12 @@ design:
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 
 import numpy as np
 
 import seadrive as sd
-from _common import ROOT, entry, quiet_warnings
+from _common import ROOT, entry, main_of, quiet_warnings
 
 
 def _median_us(xs, skip: int = 100) -> float:
@@ -125,11 +123,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a shorter run")
-    args = ap.parse_args()
-    for e in run(args.quick):
-        print(json.dumps(e))
+    main_of(run, __doc__, "a shorter run")
 
 
 if __name__ == "__main__":

@@ -26,9 +26,7 @@ two-mass NMPC (8 states) gives its own timing on the two-mass model (no peer).
 
 from __future__ import annotations
 
-import argparse
 import io
-import json
 import os
 import sys
 import tempfile
@@ -38,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import entry, quiet_warnings
+from _common import entry, main_of, quiet_warnings
 from mpc import ARCSEC, bench_design, los_rms, make_preview, measurement, wind
 
 TOL = 1e-6
@@ -389,11 +387,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer samples (a smoke run)")
-    args = ap.parse_args()
-    for e in run(args.quick):
-        print(json.dumps(e))
+    main_of(run, __doc__, "fewer samples (a smoke run)")
 
 
 if __name__ == "__main__":

@@ -27,8 +27,6 @@ metrics), against the 0.5 s target; and the ``--grid`` run of the default study 
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import statistics
 import sys
@@ -39,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import seadrive as sd
-from _common import ROOT, entry, median_time, quiet_warnings
+from _common import ROOT, entry, main_of, median_time, quiet_warnings
 from seadrive.sim.loop import plant_period_function
 from seadrive.sim.rollout import rollout, rollout_python
 from seadrive.units import ARCSEC
@@ -246,11 +244,7 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer samples, no grid (a smoke run)")
-    args = ap.parse_args()
-    for e in run(args.quick):
-        print(json.dumps(e))
+    main_of(run, __doc__, "fewer samples, no grid (a smoke run)")
 
 
 if __name__ == "__main__":
