@@ -31,30 +31,16 @@ from seadrive.analysis import cluster, sweep
 from seadrive.cli import main
 from seadrive.config.errors import DesignError
 from seadrive.config.loader import load_design
+from test_sweep import small_sweep_text
 
 ROOT = Path(__file__).resolve().parents[1]
-
-SWEEP_BLOCK = """
-[sweep]
-job = "disturbances"
-seeds = 2
-sea_states = [4, 6]
-headings_deg = [90.0, 180.0]
-targets_deg = [[40.0, 60.0], [0.0, 30.0]]
-duration_s = 30.0
-dt_s = 0.02
-workers = 1
-"""
 
 
 @pytest.fixture(scope="module")
 def design_path(tmp_path_factory) -> Path:
     """The shipped irregular design with a small, fast [sweep] (cases of ~0.06 s)."""
-    text = (ROOT / "designs" / "tushev2015_irregular.toml").read_text()
-    text = text.replace('base = "tushev2015.toml"', f'base = "{ROOT / "designs" / "tushev2015.toml"}"')
-    text = text[: text.index("[sweep]")].replace("components = 200 ", "components = 60  ") + SWEEP_BLOCK
     p = tmp_path_factory.mktemp("design") / "small_sweep.toml"
-    p.write_text(text)
+    p.write_text(small_sweep_text())
     return p
 
 

@@ -54,16 +54,18 @@ def _irregular_text() -> str:
     return text.replace('base = "tushev2015.toml"', f'base = "{ROOT / "designs" / "tushev2015.toml"}"')
 
 
+def small_sweep_text() -> str:
+    """The shipped irregular design, 60 wave components, with :data:`SWEEP_BLOCK` as its [sweep]
+    (also the design of tests/test_security_sweep.py)."""
+    text = _irregular_text()
+    return text[: text.index("[sweep]")].replace("components = 200 ", "components = 60  ") + SWEEP_BLOCK
+
+
 @pytest.fixture(scope="module")
 def design_path(tmp_path_factory) -> Path:
     """The shipped irregular design with a small, fast [sweep] (cases of ~0.06 s)."""
-    text = _irregular_text()
-    text = (
-        text[: text.index("[sweep]")].replace("components = 200 ", "components = 60  ")
-        + SWEEP_BLOCK
-    )
     p = tmp_path_factory.mktemp("design") / "small_sweep.toml"
-    p.write_text(text)
+    p.write_text(small_sweep_text())
     # the RAO path and the design's other keys stay valid in the copy
     assert load_design(p).sea.components == 60
     return p
