@@ -51,6 +51,26 @@ def _common_period(periods: list[float], cap: float = 3600.0) -> float:
     return min(float(num) / den, cap)
 
 
+def _periodic_references(design: Design, points_deg: list[tuple[float, float]], dt_s: float
+                         ) -> tuple[float, int, NDArray[np.float64], list]:
+    """One period of the deck-frame reference of a fixed target at each point ``(los_az, el)``
+    (deg) under the harmonic ship motion: the common period ``tp`` (s, :func:`_common_period`;
+    60 s without motion), its ``n`` samples of about ``dt_s``, the ``rfft`` frequencies (Hz) and
+    the references (:func:`seadrive.reference.kinematics.reference`)."""
+    from ..reference.kinematics import reference
+    from ..world.targets import FixedTarget
+
+    ship = design.ship
+    periods = [h.period_s for h in (ship.roll, ship.pitch, ship.yaw) if h.amplitude_deg > 0]
+    tp = _common_period(periods) if periods else 60.0
+    n = int(round(tp / dt_s))
+    t = np.arange(n) * (tp / n)
+    f = np.fft.rfftfreq(n, tp / n)
+    refs = [reference(design, FixedTarget(az=math.radians(a + ship.heading_deg), el=math.radians(e)), t)
+            for a, e in points_deg]
+    return tp, n, f, refs
+
+
 def predicted_tracking(
     cd: CascadeDesign, points_deg: list[tuple[float, float]], *, dt_s: float = 0.05
 ) -> list[dict[str, float]]:
@@ -64,20 +84,10 @@ def predicted_tracking(
     schedule at the point's elevation); the inverse FFT gives the error series and the LOS
     error ``sqrt((d_az cos el)^2 + d_el^2)``: its RMS and max (arcsec) are returned.
     """
-    from ..reference.kinematics import reference
-    from ..world.targets import FixedTarget
-
     design = cd.design
-    ship = design.ship
-    periods = [h.period_s for h in (ship.roll, ship.pitch, ship.yaw) if h.amplitude_deg > 0]
-    tp = _common_period(periods) if periods else 60.0
-    n = int(round(tp / dt_s))
-    t = np.arange(n) * (tp / n)
-    f = np.fft.rfftfreq(n, tp / n)
+    tp, n, f, refs = _periodic_references(design, points_deg, dt_s)
     out = []
-    for los_az_deg, el_deg in points_deg:
-        tgt = FixedTarget(az=math.radians(los_az_deg + ship.heading_deg), el=math.radians(el_deg))
-        ref = reference(design, tgt, t)
+    for (los_az_deg, el_deg), ref in zip(points_deg, refs, strict=True):
         errs = []
         for axis, r in (("azimuth", ref.az), ("elevation", ref.el)):
             el = math.radians(el_deg) if axis == "azimuth" else 0.0

@@ -236,20 +236,11 @@ def _reference_lines(design: Design, points_deg: list[tuple[float, float]], *, d
     (as :func:`seadrive.analysis.budget.predicted_tracking`: exact Fourier series over the
     common period), those carrying ``energy`` of its mean square: ``(w, weight)``, the mean
     square of the tracking error being ``sum |E(w)|^2 weight``."""
-    from ...reference.kinematics import reference
-    from ...world.targets import FixedTarget
-    from ..budget import _common_period
+    from ..budget import _periodic_references
 
-    ship = design.ship
-    periods = [h.period_s for h in (ship.roll, ship.pitch, ship.yaw) if h.amplitude_deg > 0]
-    tp = _common_period(periods) if periods else 60.0
-    n = int(round(tp / dt_s))
-    t = np.arange(n) * (tp / n)
-    f = np.fft.rfftfreq(n, tp / n)
+    _, n, f, refs = _periodic_references(design, points_deg, dt_s)
     out: dict[str, list] = {ax: [] for ax in AXES}
-    for los_az_deg, el_deg in points_deg:
-        tgt = FixedTarget(az=math.radians(los_az_deg + ship.heading_deg), el=math.radians(el_deg))
-        ref = reference(design, tgt, t)
+    for ref in refs:
         for ax, r in (("azimuth", ref.az), ("elevation", ref.el)):
             spec = np.fft.rfft(r - r.mean())[1 : n // 2]
             wgt = 2 * np.abs(spec) ** 2 / n**2
