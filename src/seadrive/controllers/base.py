@@ -38,6 +38,9 @@ __all__ = [
     "Measurement",
     "Controller",
     "SymbolicController",
+    "one_sample_period",
+    "mount_frame",
+    "scheduled_numbers",
 ]
 
 
@@ -157,3 +160,69 @@ class SymbolicController(Controller):
         x_next, u = self._fn(self._x, m.vector())
         self._x = np.asarray(x_next, float).reshape(-1)
         return np.asarray(u, float).reshape(-1)
+
+
+def one_sample_period(design, what: str) -> float:
+    """The sample period (s) shared by both axes of ``[drive]``.
+
+    Parameters
+    ----------
+    design
+        The design (its ``[drive]`` section is required).
+    what
+        The controller, for the :class:`~seadrive.config.errors.DesignError` raised when the
+        axes' ``sample_rate_hz`` differ.
+    """
+    from ..config.errors import DesignError
+
+    drv = design.require("drive")
+    dt = 1.0 / drv.azimuth.sample_rate_hz
+    if abs(drv.elevation.sample_rate_hz * dt - 1) > 1e-12:
+        raise DesignError(f"{design.source}: [drive]: {what} needs one sample_rate_hz for both axes")
+    return dt
+
+
+def mount_frame(design) -> tuple[NDArray[np.float64], float]:
+    """The mount's tilt rotation (3x3) and azimuth offset (rad) of ``[mount]``.
+
+    Parameters
+    ----------
+    design
+        The design.
+    """
+    from ..geometry import _tilt_rotation
+
+    mt = design.mount
+    return (_tilt_rotation(np.radians(mt.tilt_deg), np.radians(mt.tilt_azimuth_deg)),
+            np.radians(mt.azimuth_offset_deg))
+
+
+def scheduled_numbers(table: NDArray[np.float64], grid: NDArray[np.float64], el, *, exact: bool) -> list:
+    """Columns of ``table`` as CasADi expressions of the measured elevation: a constant where a
+    column does not change along the grid, else linear interpolation clamped to the grid.
+
+    Parameters
+    ----------
+    table
+        One row per elevation of ``grid``, one column per number.
+    grid
+        The schedule's elevations (rad), increasing.
+    el
+        The measured elevation (rad), a CasADi expression.
+    exact
+        "Does not change" means equal values; else :func:`numpy.allclose` (its default
+        tolerances).
+    """
+    import casadi as ca
+
+    def same(a, b) -> bool:
+        return bool(np.all(a == b)) if exact else bool(np.allclose(a, b))
+
+    if table.shape[0] < 2 or grid.size < 2 or same(table, table[0]):
+        return [ca.SX(float(v)) for v in table[0]]
+    elc = ca.fmin(ca.fmax(el, float(grid[0])), float(grid[-1]))
+    out = []
+    for j in range(table.shape[1]):
+        col = table[:, j]
+        out.append(ca.SX(float(col[0])) if same(col, col[0]) else ca.pw_lin(elc, ca.DM(grid), ca.DM(col)))
+    return out

@@ -11,11 +11,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...config.errors import DesignError
 from ...config.schema import Design
 from ...loads.friction import friction_feedforward
 from ...units import AXES
-from ..base import N_Y, Y_LAYOUT, SymbolicController
+from ..base import (
+    N_Y,
+    Y_LAYOUT,
+    SymbolicController,
+    mount_frame,
+    one_sample_period,
+    scheduled_numbers,
+)
 
 __all__ = [
     "CascadeController",
@@ -89,38 +95,22 @@ class CascadeController(SymbolicController):
         self.design = design
         self.spec = cascade_spec(design)
         drv = design.require("drive")
-        self.dt = 1.0 / drv.azimuth.sample_rate_hz
-        if abs(drv.elevation.sample_rate_hz * self.dt - 1) > 1e-12:
-            raise DesignError(f"{design.source}: [drive]: the cascade needs one sample_rate_hz for both axes")
+        self.dt = one_sample_period(design, "the cascade")
         self.torque_max = (drv.azimuth.torque_max_nm, drv.elevation.torque_max_nm)
         self.m = tuple(ad.gains[0].delay_samples for ad in cascade.axes())
         self.lead = tuple(ad.gains[0].lead is not None for ad in cascade.axes())
         self.n_axis = tuple(9 + m + 2 + int(ld) for m, ld in zip(self.m, self.lead, strict=True))
         self.n_state = sum(self.n_axis) + 7
         self.name = "cascade" if cascade.schedule == "scheduled" else "cascade_constant"
-        mt = design.mount
-        from ...geometry import _tilt_rotation
-
-        self._rtilt = _tilt_rotation(np.radians(mt.tilt_deg), np.radians(mt.tilt_azimuth_deg))
-        self._az_offset = np.radians(mt.azimuth_offset_deg)
+        self._rtilt, self._az_offset = mount_frame(design)
 
     def x0(self) -> NDArray[np.float64]:
         return np.zeros(self.n_state)
 
     def _params(self, axis_design, el):
         """Coefficients of an axis as CasADi expressions of the measured elevation ``el``."""
-        import casadi as ca
-
         table = np.array([_axis_params(g) for g in axis_design.gains])  # (n_el, n_par)
-        grid = np.asarray(axis_design.el, float)
-        if np.allclose(table, table[0]) or grid.size < 2:
-            return [ca.SX(float(v)) for v in table[0]]
-        elc = ca.fmin(ca.fmax(el, float(grid[0])), float(grid[-1]))
-        out = []
-        for j in range(table.shape[1]):
-            col = table[:, j]
-            out.append(ca.SX(float(col[0])) if np.allclose(col, col[0]) else ca.pw_lin(elc, ca.DM(grid), ca.DM(col)))
-        return out
+        return scheduled_numbers(table, np.asarray(axis_design.el, float), el, exact=False)
 
     def symbolic(self):
         """The controller's update ``(x_next, u) = f(x, y)`` as one CasADi function: the

@@ -11,11 +11,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...config.errors import DesignError
 from ...config.schema import Design
 from ...loads.friction import friction_feedforward
 from ...units import AXES
-from ..base import N_Y, Y_LAYOUT, SymbolicController
+from ..base import (
+    N_Y,
+    Y_LAYOUT,
+    SymbolicController,
+    mount_frame,
+    one_sample_period,
+    scheduled_numbers,
+)
 from .synthesis import AxisLqg, LqgDesign
 
 __all__ = [
@@ -66,36 +72,20 @@ class LqgController(SymbolicController):
         self.spec = lqg_spec(design)
         self.cspec = cascade_spec(design)
         drv = design.require("drive")
-        self.dt = 1.0 / drv.azimuth.sample_rate_hz
-        if abs(drv.elevation.sample_rate_hz * self.dt - 1) > 1e-12:
-            raise DesignError(f"{design.source}: [drive]: the LQG needs one sample_rate_hz for both axes")
+        self.dt = one_sample_period(design, "the LQG")
         self.torque_max = (drv.azimuth.torque_max_nm, drv.elevation.torque_max_nm)
         self.na = tuple(lst[0].aa.shape[0] for lst in lqg.axes())
         self.n_axis = tuple(na + 1 for na in self.na)
         self.n_state = sum(self.n_axis) + 7
-        mt = design.mount
-        from ...geometry import _tilt_rotation
-
-        self._rtilt = _tilt_rotation(np.radians(mt.tilt_deg), np.radians(mt.tilt_azimuth_deg))
-        self._az_offset = np.radians(mt.azimuth_offset_deg)
+        self._rtilt, self._az_offset = mount_frame(design)
 
     def x0(self) -> NDArray[np.float64]:
         return np.zeros(self.n_state)
 
     def _numbers(self, axis_list: list[AxisLqg], el):
         """The axis' numbers as CasADi expressions of the measured elevation ``el``."""
-        import casadi as ca
-
         table = np.array([_flat(a) for a in axis_list])
-        grid = np.asarray(self.lqg.el, float)
-        if len(axis_list) == 1 or np.allclose(table, table[0], rtol=0, atol=0):
-            return [ca.SX(float(v)) for v in table[0]]
-        elc = ca.fmin(ca.fmax(el, float(grid[0])), float(grid[-1]))
-        out = []
-        for j in range(table.shape[1]):
-            col = table[:, j]
-            out.append(ca.SX(float(col[0])) if np.all(col == col[0]) else ca.pw_lin(elc, ca.DM(grid), ca.DM(col)))
-        return out
+        return scheduled_numbers(table, np.asarray(self.lqg.el, float), el, exact=True)
 
     @staticmethod
     def _unpack(v: list, a: AxisLqg) -> dict[str, Any]:
