@@ -127,3 +127,42 @@ def _prepared(args: argparse.Namespace, files: list[str], *sections: str) -> tup
 
 def _at(p: tuple[float, float]) -> str:
     return f"{p[0]:g},{p[1]:g}"
+
+
+def grid_runs(design: Design, controller: str, points: list[tuple[float, float]],
+              duration_s: float | None, *, axes: bool = False) -> dict:
+    """Closed-loop runs of ``controller`` at the grid points ``(az, el)`` (deg): per point the LOS
+    RMS and max (arcsec) and the torque peak (N m), with ``axes`` each axis' RMS too, and the wall
+    time of the whole (s).
+
+    Parameters
+    ----------
+    design
+        The design.
+    controller
+        A registered controller name.
+    points
+        Grid points ``(az_deg, el_deg)``.
+    duration_s
+        Length of each run (s); ``None``: the simulator's default.
+    axes
+        Also give ``azimuth_rms_arcsec`` and ``elevation_rms_arcsec`` per run.
+    """
+    import time
+
+    from ..sim.simulator import Simulator
+    from ..world.targets import grid_point_target
+
+    t0 = time.perf_counter()
+    sim = Simulator(design, controller)
+    rows = []
+    for a, e in points:
+        tg, lab = grid_point_target(design, a, e)
+        r = sim.run(tg, duration_s=duration_s, label=lab)
+        pe = r.to_dict()["pointing_error_arcsec"]
+        row = {"az_deg": a, "el_deg": e, "los_rms_arcsec": pe["los"]["rms"], "los_max_arcsec": pe["los"]["max"]}
+        if axes:
+            row.update(azimuth_rms_arcsec=pe["azimuth"]["rms"], elevation_rms_arcsec=pe["elevation"]["rms"])
+        row["torque_peak_nm"] = r.torque_peak()
+        rows.append(row)
+    return {"runs": rows, "wall_s": time.perf_counter() - t0}

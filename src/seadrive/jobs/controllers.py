@@ -11,13 +11,13 @@ predicted ones of ``tune.json``, else the study's first point), for the study's 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any
 
 from ..config.schema import Design
 from ..io.console import _say
 from ..io.outputs import write_json
+from .base import grid_runs
 
 __all__ = [
     "CONTROLLERS_FILES",
@@ -40,23 +40,6 @@ def _summary(doc: dict[str, Any] | None, which: str) -> dict[str, Any] | None:
     return {"margins_over_set": {k: w[k] for k in ("gm_db", "pm_deg", "ms", "mt", "disk_margin", "unstable_loops")},
             "predicted_worst_los_rms_arcsec": w["los_rms_arcsec"], "plants": len(doc.get("set", [])),
             "elevations": len(doc.get("check_el_deg", []))}
-
-
-def _runs(design: Design, controller: str, points: list[tuple[float, float]]) -> dict[str, Any]:
-    from ..sim.simulator import Simulator
-    from ..world.targets import grid_point_target
-
-    dur = design.study.duration_s if design.study is not None else None
-    t0 = time.perf_counter()
-    sim = Simulator(design, controller)
-    rows = []
-    for a, e in points:
-        tg, lab = grid_point_target(design, a, e)
-        r = sim.run(tg, duration_s=dur, label=lab)
-        pe = r.to_dict()["pointing_error_arcsec"]["los"]
-        rows.append({"az_deg": a, "el_deg": e, "los_rms_arcsec": pe["rms"], "los_max_arcsec": pe["max"],
-                     "torque_peak_nm": r.torque_peak()})
-    return {"runs": rows, "wall_s": time.perf_counter() - t0}
 
 
 def job_controllers(design: Design, folder: Path, *, quiet: bool = False) -> dict[str, Any]:
@@ -87,7 +70,7 @@ def job_controllers(design: Design, folder: Path, *, quiet: bool = False) -> dic
     for label, d, name, summ in entries:
         row = {"controller": label, "name": name, **(summ or {"margins_over_set": None,
                                                                "predicted_worst_los_rms_arcsec": None})}
-        row["simulated"] = _runs(d, name, points)
+        row["simulated"] = grid_runs(d, name, points, d.study.duration_s if d.study is not None else None)
         rows.append(row)
     doc = {"design": design.name, "points": [{"az_deg": a, "el_deg": e} for a, e in points],
            "duration_s": design.study.duration_s if design.study is not None else None, "controllers": rows,

@@ -12,7 +12,7 @@ from typing import Any
 from ..config.schema import Design
 from ..io.console import _say
 from ..io.outputs import save_figure, write_json, write_text
-from .base import _prepared
+from .base import _prepared, grid_runs
 
 __all__ = [
     "TUNE_FILES",
@@ -87,23 +87,10 @@ def tuned_fragment(res: Any, folder: Path) -> str:
 
 def _simulate(design: Design, tuned: Design, controller: str, points: list[tuple[float, float]]) -> dict[str, Any]:
     """The closed loop before and after at the grid points ``(az, el)`` (deg), the study's duration."""
-    from ..sim.simulator import Simulator
-    from ..world.targets import grid_point_target
-
     dur = design.study.duration_s if design.study is not None else None
     out: dict[str, Any] = {"points": [{"az_deg": a, "el_deg": e} for a, e in points], "duration_s": dur}
     for which, d in (("before", design), ("after", tuned)):
-        t0 = time.perf_counter()
-        sim = Simulator(d, controller)
-        rows = []
-        for a, e in points:
-            tg, lab = grid_point_target(d, a, e)
-            r = sim.run(tg, duration_s=dur, label=lab)
-            pe = r.to_dict()["pointing_error_arcsec"]
-            rows.append({"az_deg": a, "el_deg": e, "los_rms_arcsec": pe["los"]["rms"], "los_max_arcsec": pe["los"]["max"],
-                         "azimuth_rms_arcsec": pe["azimuth"]["rms"], "elevation_rms_arcsec": pe["elevation"]["rms"],
-                         "torque_peak_nm": r.torque_peak()})
-        out[which] = {"runs": rows, "wall_s": time.perf_counter() - t0}
+        out[which] = grid_runs(d, controller, points, dur, axes=True)
     return out
 
 
