@@ -245,7 +245,6 @@ def build_nlp(prob: CascadeProblem, *, rho: float = 1000.0, sigma: float = 0.15)
         thd = _Cx.of(ap.gd_wind[i]) / (1 + kw.rows(n_c) * _Cx.of(ap.pm_wind[i]))
         wind = ca.mtimes(thd.abs2(), ca.DM(ap.wind_weight))  # (n_c, 1)
         per_el.append((wind, noise, p, m, jn))
-    from .evaluate import AxisEvaluation  # noqa: F401  (the numpy twin of this problem)
 
     for k, refs in enumerate(ap.ref_w):
         i = k if ap.axis == "azimuth" else 0
