@@ -29,6 +29,7 @@ from ..config.schema import Design, Drives
 __all__ = [
     "encoder_step",
     "quantise",
+    "encoder_reading",
     "gyro_sigma",
     "gyro_measurement",
     "delay_samples",
@@ -48,6 +49,35 @@ def quantise(angle: ArrayLike, bits: int) -> NDArray[np.float64]:
     """Encoder reading of ``angle`` (rad): the nearest multiple of ``2 pi / 2^bits``."""
     q = encoder_step(bits)
     return q * np.floor(np.asarray(angle, float) / q + 0.5)
+
+
+def encoder_reading(angle: ArrayLike, step: ArrayLike, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Encoder readings ``q floor(a / q + 0.5)`` per axis, the last axis of ``angle`` (rad).
+
+    Parameters
+    ----------
+    angle
+        Axis angles (rad), the axes along the last dimension.
+    step
+        Encoder step ``q`` per axis (rad); an ideal encoder, ``q <= 0``, reads the angle itself.
+    out
+        Array to write the readings into (rad), shaped as ``angle``.
+
+    Returns
+    -------
+    NDArray
+        The readings (rad), ``out`` when given.
+    """
+    a = np.asarray(angle, float)
+    qa = np.asarray(step, float).reshape(-1)
+    if a.shape[-1] != qa.size:
+        raise ValueError(f"encoder readings: {a.shape[-1]} angles for {qa.size} encoder steps")
+    ideal = qa <= 0
+    qs = np.where(ideal, 1.0, qa)
+    r = np.multiply(qs, np.floor(a / qs + 0.5), out=out)
+    if ideal.any():
+        r[..., ideal] = a[..., ideal]
+    return r
 
 
 def gyro_sigma(noise_density_deg_s_rthz: float, dt: float) -> float:

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config.errors import DesignError
+from ..plant.sensors import encoder_reading
 from .codegen import _ptr, compile_rollout
 from .loop import Backend, LoopSpec, period_function, plant_hold_function, plant_period_function
 
@@ -143,7 +144,7 @@ def _initial_loop_state(spec: LoopSpec, x0: NDArray[np.float64], c0: NDArray[np.
     c0 = np.asarray(c0, float).reshape(-1)
     if x0.size != spec.n_x or c0.size != spec.n_c:
         raise DesignError(f"initial state: expected {spec.n_x} plant and {spec.n_c} controller states")
-    enc0 = _quantised(np.asarray(spec.encoder(x0), float).reshape(-1), spec.encoder_step)
+    enc0 = encoder_reading(np.asarray(spec.encoder(x0), float).reshape(-1), spec.encoder_step)
     return np.concatenate([x0, c0, np.tile(enc0, spec.delay_samples)])
 
 
@@ -242,12 +243,6 @@ def rollout_python(
     return loop.held(x, lib) if hold else loop.per_sample(x)
 
 
-def _quantised(angles: NDArray[np.float64], q) -> NDArray[np.float64]:
-    """Encoder readings ``q floor(a / q + 0.5)`` per axis (an ideal encoder, ``q <= 0``, reads
-    the angle itself)."""
-    return np.array([qi * np.floor(ai / qi + 0.5) if qi > 0 else ai for ai, qi in zip(angles, q, strict=True)])
-
-
 def _measurement(y_ext: NDArray[np.float64], k: int, t: float, angle: NDArray[np.float64]):
     """The controller's :class:`~seadrive.controllers.base.Measurement` at sample ``k``: the
     encoder ``angle`` it sees, the gyro and the reference from row ``k`` of ``y_ext``."""
@@ -280,7 +275,7 @@ class _PythonLoop:
         n, q, lim, m, dt, U, UC = self.n, self.q, self.lim, self.m, self.dt, self.U, self.UC
 
         def read(xv):
-            return _quantised(np.asarray(spec_plant.encoder(xv), float).reshape(-1), q)
+            return encoder_reading(np.asarray(spec_plant.encoder(xv), float).reshape(-1), q)
 
         pp = plant_period_function(spec_plant)
         X = np.empty((n, x.size))
@@ -315,20 +310,10 @@ class _PythonLoop:
         A = np.empty((n + 1, 2))  # row k: the encoder angles of row k, unquantised
         Xa[0] = x
         A[0] = np.asarray(spec_plant.encoder(x), float).reshape(-1)
-        qa = np.asarray(q, float)
-        ideal = qa <= 0  # ideal encoders read the angle itself
-        qs = np.where(ideal, 1.0, qa)
         R = np.empty((n + 1, 2))  # quantised readings, filled as the rows are produced
-        R[0] = _quantised(A[0], q)
+        R[0] = encoder_reading(A[0], q)
         advance = _HeldPlant(spec_plant, lib, W, Xa, A)
         lo, hi = -lim, lim
-
-        def quantise(i0: int, i1: int) -> None:  # as _quantised(): q * floor(a / q + 0.5), elementwise
-            a = A[i0:i1]
-            r = R[i0:i1]
-            np.multiply(qs, np.floor(a / qs + 0.5), out=r)
-            if ideal.any():
-                r[:, ideal] = a[:, ideal]
 
         def step(k: int) -> NDArray[np.float64]:
             if self.outer is not None:
@@ -345,7 +330,7 @@ class _PythonLoop:
             u = U[k] if stepped else step(k)
             h = max(1, min(int(controller.hold_periods()), n - k))
             advance(k, h, u)
-            quantise(k + 1, k + h + 1)
+            encoder_reading(A[k + 1 : k + h + 1], q, out=R[k + 1 : k + h + 1])
             stepped = False
             u0, u1 = u[0], u[1]
             for j in range(k + 1, k + h):

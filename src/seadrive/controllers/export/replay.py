@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ...plant.sensors import encoder_reading
 from .cgen import FIELDS
 
 __all__ = ["COLUMNS", "controller_inputs", "check_symbolic", "replay_csv", "read_replay"]
@@ -47,12 +48,7 @@ def controller_inputs(angles: NDArray[np.float64], encoder_step: tuple[float, fl
     ndarray
         ``(n, 11)`` in :data:`~seadrive.controllers.base.Y_LAYOUT` order.
     """
-    a = np.asarray(angles, float)
-    q = np.asarray(encoder_step, float)
-    ideal = q <= 0
-    qs = np.where(ideal, 1.0, q)
-    read = qs * np.floor(a / qs + 0.5)  # the loop's q * floor(a / q + 0.5)
-    read[:, ideal] = a[:, ideal]
+    read = encoder_reading(angles, encoder_step)  # the loop's q * floor(a / q + 0.5)
     m = int(delay_samples)
     seen = np.vstack([np.repeat(read[:1], m, axis=0), read[: read.shape[0] - m]]) if m else read
     return np.hstack([seen, np.asarray(y_ext, float)])
