@@ -47,7 +47,7 @@ from ..config.errors import DesignError
 from ..plant.camera import CameraSpec, camera_function, image_error, image_error_sx
 from .codegen import _compile_c, _ptr
 from .loop import LoopSpec, _clip, _encoder_fifo, plant_period_function
-from .rollout import Rollout, _rollout_vm
+from .rollout import Rollout, _initial_loop_state, _rollout_vm
 
 __all__ = ["COS_MIN", "DRIVE_CORRELATION_S", "TrackerLoop", "prior_ratio", "attitude_jacobian", "estimator_gains", "estimator_inputs", "outer_update_sx",
            "outer_update", "tracked_period_function", "tracked_rollout", "compile_tracked", "exogenous_matrix", "exo_views", "PythonTracker",
@@ -336,12 +336,9 @@ def tracked_rollout(spec: LoopSpec, tl: TrackerLoop, x0: NDArray[np.float64], c0
     if u_true.shape != (n, 3) or cam_ex.shape != (n, 4) or est.shape != (n, 24) or w.shape != (n + 1, spec.n_w):
             raise DesignError(f"tracked rollout: expected u {(n, 3)}, camera {(n, 4)}, estimator {(n, 24)}, w {(n + 1, spec.n_w)}")
     x0 = np.asarray(x0, float).reshape(-1)
-    c0 = np.asarray(c0, float).reshape(-1)
-    enc0 = np.asarray(spec.encoder(x0), float).reshape(-1)
-    enc0 = np.array([qi * np.floor(a / qi + 0.5) if qi > 0 else a for a, qi in zip(enc0, spec.encoder_step, strict=True)])
     nz = int(fn.size1_in(0))
     n_out = int(fn.size1_out(1))
-    z0 = np.concatenate([x0, c0, np.tile(enc0, spec.delay_samples), _initial_fifo(spec, x0, u_true[0], tl.camera.n_fifo),
+    z0 = np.concatenate([_initial_loop_state(spec, x0, c0), _initial_fifo(spec, x0, u_true[0], tl.camera.n_fifo),
                          np.zeros(3)])
     if Y is None:
         Y = np.ascontiguousarray(np.hstack([y_ext, u_true, cam_ex, est]), dtype=float)
