@@ -91,9 +91,7 @@ def prior_ratio(ins, latitude_deg: float, noise_arcsec: float, rate_hz: float, d
     error into the weakly observed direction for tens of seconds (measured on the MPC: 0.29
     arcsec on the sky with the bare ratio against 0.24 with this one); none at all leaves that
     direction unlearnt (cascade, el 0: 1.09 against 0.92)."""
-    import math as _m
-
-    sec = 1.0 / max(_m.cos(_m.radians(latitude_deg)), 1e-3)
+    sec = 1.0 / max(math.cos(math.radians(latitude_deg)), 1e-3)
     r = noise_arcsec**2 + drive_arcsec**2 * 2.0 * DRIVE_CORRELATION_S * rate_hz
     return tuple(float(k * k * (b * b + n * n) / r) for b, n, k in (
         (ins.roll_bias_arcsec, ins.roll_noise_arcsec, 1.0), (ins.pitch_bias_arcsec, ins.pitch_noise_arcsec, 1.0),
